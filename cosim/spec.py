@@ -1,0 +1,209 @@
+"""The model spec: one TOML file per plant (``plant_src/<plant>/model.toml``) that is the single
+source of truth for its variables. :func:`load_spec` reads and checks it and derives the full
+variable table, including the variables every plant gets from the nonsmooth kernel (positions,
+velocities, pre-impact velocities, event counters, per-contact gap, force, impulse and state).
+
+A spec names, for a plant:
+
+- ``model_name``, ``description``, ``kind = "plant"``, ``[experiment]`` (start, stop, step);
+- ``[[coordinates]]``: ``q`` and ``v`` names, units, start values ``q0`` and ``v0`` (they become
+  the parameters ``<q>0`` and ``<v>0``), descriptions;
+- ``[[contacts]]``: ``name``, the ``restitution`` parameter, optional output names ``lambda``,
+  ``closed``, ``impulse``, ``gap``;
+- ``[[parameters]]``, ``[[inputs]]``, ``[[outputs]]`` with ``name``, ``start``, ``unit``,
+  ``min``/``max``/``positive`` and ``description``.
+"""
+from __future__ import annotations
+
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+
+class SpecError(ValueError):
+    """A spec file that cannot be built; the message names the file, the key and the fix."""
+
+
+@dataclass
+class Variable:
+    name: str
+    type: str               # "Real", "Integer", "Boolean"
+    causality: str          # "parameter", "input", "output"
+    variability: str        # "fixed", "tunable", "continuous", "discrete"
+    description: str = ""
+    unit: str | None = None
+    start: float | int | bool | None = None
+    min: float | None = None
+    max: float | None = None
+    positive: bool = False
+    feedthrough: bool = False   # output that depends directly on the inputs
+    vr: int = -1
+    index: int = -1             # index into the C array of its type
+
+
+@dataclass
+class Spec:
+    path: Path
+    model_name: str
+    description: str
+    kind: str
+    experiment: dict
+    coordinates: list[dict]
+    contacts: list[dict]
+    variables: list[Variable] = field(default_factory=list)
+
+    def var(self, name: str) -> Variable:
+        for v in self.variables:
+            if v.name == name:
+                return v
+        raise KeyError(name)
+
+    @property
+    def inputs(self) -> list[Variable]:
+        return [v for v in self.variables if v.causality == "input"]
+
+
+# Tolerances of the kernel, a parameter of every plant.
+KERNEL_PARAMETERS = [
+    ("rtol", 1e-10, "1", "relative tolerance of the Dormand-Prince 5(4) integrator"),
+    ("atol", 1e-12, "1", "absolute tolerance of the integrator"),
+    ("gap_tol", 1e-11, "m", "a contact with a gap below this touches (simultaneous impacts, closing)"),
+    ("zeno_gap", 1e-10, "m", "an accumulation of impacts is summed once the next bounce would rise less than this"),
+]
+
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+
+def _need(table: dict, key: str, where: str, path: Path, types=(str,)):
+    if key not in table:
+        raise SpecError(f"{path}: {where} lacks the key '{key}'")
+    value = table[key]
+    if not isinstance(value, types) or isinstance(value, bool) and bool not in types:
+        raise SpecError(f"{path}: {where}.{key} = {value!r} must be of type {' or '.join(t.__name__ for t in types)}")
+    return value
+
+
+def _check_keys(table: dict, allowed: set[str], where: str, path: Path):
+    for key in table:
+        if key not in allowed:
+            raise SpecError(f"{path}: unknown key '{where}.{key}' (valid keys: {', '.join(sorted(allowed))})")
+
+
+NUMBER = (int, float)
+VAR_KEYS = {"name", "start", "unit", "min", "max", "positive", "description", "variability"}
+
+
+def _user_variable(entry: dict, causality: str, where: str, path: Path) -> Variable:
+    _check_keys(entry, VAR_KEYS, where, path)
+    name = _need(entry, "name", where, path)
+    if causality == "output":
+        start = None
+    else:
+        start = float(_need(entry, "start", where, path, NUMBER))
+    variability = entry.get("variability", "fixed" if causality == "parameter" else "continuous")
+    valid = {"parameter": ("fixed", "tunable"), "input": ("continuous",), "output": ("continuous", "discrete")}[causality]
+    if variability not in valid:
+        raise SpecError(f"{path}: {where}.variability = {variability!r} (valid: {', '.join(valid)})")
+    return Variable(name=name, type="Real", causality=causality, variability=variability,
+                    description=entry.get("description", ""), unit=entry.get("unit"), start=start,
+                    min=entry.get("min"), max=entry.get("max"), positive=bool(entry.get("positive", False)),
+                    feedthrough=False)
+
+
+def load_spec(path: str | Path) -> Spec:
+    """Reads ``model.toml`` and returns the checked spec with every variable numbered."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise SpecError(f"{path}: no such spec file") from None
+    except tomllib.TOMLDecodeError as err:
+        raise SpecError(f"{path}: not valid TOML: {err}") from None
+    _check_keys(data, {"model_name", "description", "kind", "experiment", "coordinates", "contacts",
+                       "parameters", "inputs", "outputs"}, "", path)
+    model_name = _need(data, "model_name", "the spec", path)
+    if not _NAME.match(model_name):
+        raise SpecError(f"{path}: model_name = {model_name!r} must be a C identifier")
+    kind = data.get("kind", "plant")
+    if kind != "plant":
+        raise SpecError(f"{path}: kind = {kind!r} (valid: 'plant')")
+    experiment = data.get("experiment", {})
+    _check_keys(experiment, {"start", "stop", "step"}, "experiment", path)
+    coords = data.get("coordinates", [])
+    contacts = data.get("contacts", [])
+    if not coords:
+        raise SpecError(f"{path}: a plant needs at least one [[coordinates]] entry")
+    if not contacts:
+        raise SpecError(f"{path}: a plant needs at least one [[contacts]] entry")
+    spec = Spec(path=path, model_name=model_name, description=data.get("description", ""), kind=kind,
+                experiment=experiment, coordinates=coords, contacts=contacts)
+    variables: list[Variable] = []
+
+    for i, p in enumerate(data.get("parameters", [])):
+        variables.append(_user_variable(p, "parameter", f"parameters[{i}]", path))
+    for i, c in enumerate(coords):
+        where = f"coordinates[{i}]"
+        _check_keys(c, {"q", "v", "q_unit", "v_unit", "q0", "v0", "q_description", "v_description"}, where, path)
+        q, v = _need(c, "q", where, path), _need(c, "v", where, path)
+        for name, unit, start, text in ((q, c.get("q_unit"), c.get("q0", 0.0), c.get("q_description", q)),
+                                        (v, c.get("v_unit"), c.get("v0", 0.0), c.get("v_description", v))):
+            variables.append(Variable(name=name + "0", type="Real", causality="parameter", variability="fixed",
+                                      unit=unit, start=float(start), description=f"initial value of {name}: {text}"))
+    for name, start, unit, text in KERNEL_PARAMETERS:
+        variables.append(Variable(name=name, type="Real", causality="parameter", variability="fixed", unit=unit,
+                                  start=start, positive=True, description=text))
+    for i, u in enumerate(data.get("inputs", [])):
+        variables.append(_user_variable(u, "input", f"inputs[{i}]", path))
+
+    def out(name, description, unit=None, type="Real", variability="continuous", feedthrough=False):
+        variables.append(Variable(name=name, type=type, causality="output", variability=variability,
+                                  description=description, unit=unit, feedthrough=feedthrough))
+
+    for c in coords:
+        out(c["q"], c.get("q_description", c["q"]), c.get("q_unit"))
+        out(c["v"], c.get("v_description", c["v"]), c.get("v_unit"))
+    for c in coords:
+        out(c["v"] + "_pre", f"{c['v']} just before the last impact", c.get("v_unit"), variability="discrete")
+    restitutions = {v.name for v in variables if v.causality == "parameter"}
+    for i, c in enumerate(contacts):
+        where = f"contacts[{i}]"
+        _check_keys(c, {"name", "restitution", "lambda", "closed", "impulse", "gap", "description"}, where, path)
+        name = _need(c, "name", where, path)
+        e = _need(c, "restitution", where, path)
+        if e not in restitutions:
+            raise SpecError(f"{path}: {where}.restitution = {e!r} names no parameter (parameters: {', '.join(sorted(restitutions))})")
+        c.setdefault("gap", f"gap_{name}")
+        c.setdefault("lambda", f"lambda_{name}")
+        c.setdefault("impulse", f"impulse_{name}")
+        c.setdefault("closed", f"closed_{name}")
+        text = c.get("description", name)
+        out(c["gap"], f"gap of contact {text}")
+        out(c["lambda"], f"contact force of {text} while closed (depends on the inputs)", feedthrough=True)
+        out(c["impulse"], f"impulse of the last impact on {text}", variability="discrete")
+        out(c["closed"], f"contact {text} closed (persistent contact)", type="Boolean", variability="discrete")
+    out("t_event", "time of the last event (impact, contact closed, detachment)", "s", variability="discrete")
+    out("t_step_event", "time of the first event inside the last doStep (its end if none)", "s", variability="discrete")
+    out("impacts", "number of impacts so far (a summed accumulation counts the impacts simulated before it)",
+        type="Integer", variability="discrete")
+    out("event_kind", "kind of the last event: 0 none, 1 impact, 2 contact closed, 3 detachment",
+        type="Integer", variability="discrete")
+    out("step_events", "number of events inside the last doStep", type="Integer", variability="discrete")
+    for i, o in enumerate(data.get("outputs", [])):
+        variables.append(_user_variable(o, "output", f"outputs[{i}]", path))
+
+    seen = {}
+    for v in variables:
+        if not _NAME.match(v.name):
+            raise SpecError(f"{path}: variable name {v.name!r} must be a C identifier")
+        if v.name in seen:
+            raise SpecError(f"{path}: variable '{v.name}' is defined twice (names must be unique, including the "
+                            f"kernel's: {', '.join(k[0] for k in KERNEL_PARAMETERS)}, t_event, impacts, ...)")
+        seen[v.name] = v
+    counters = {"Real": 0, "Integer": 0, "Boolean": 0}
+    for vr, v in enumerate(variables):
+        v.vr = vr
+        v.index = counters[v.type]
+        counters[v.type] += 1
+    spec.variables = variables
+    return spec

@@ -1,0 +1,27 @@
+/* State of the nonsmooth kernel: the part of the FMU state that a mechanical plant evolves.
+ * Included by the generated model_spec.h after the sizes NQ (coordinates) and NC (contacts). */
+#ifndef COSIM_KERNEL_STATE_H
+#define COSIM_KERNEL_STATE_H
+
+/* kinds of event, as reported in the `event_kind` output */
+enum { EV_NONE = 0, EV_IMPACT = 1, EV_CLOSED = 2, EV_DETACHED = 3 };
+
+typedef struct {
+    double q[NQ], v[NQ];
+    double h_try;            /* step size the integrator proposes next */
+    int closed[NC];          /* contact held by the acceleration-level LCP */
+    double t_close[NC];      /* end of a summed accumulation of impacts, < 0 if none pending */
+    int impacts;
+    double t_event;
+    int event_kind;
+    int step_events;         /* events inside the last doStep, and the time of the first */
+    double t_step_event;
+    double v_pre[NQ];        /* velocities just before the last impact */
+    double impulse[NC];      /* impulses of the last impact */
+    double t_loop;           /* guard against a loop of events that makes no progress in time */
+    int n_loop;
+} MechState;
+
+#define MODEL_STATE_TYPE MechState
+
+#endif
