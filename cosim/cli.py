@@ -1,0 +1,179 @@
+"""The ``cosim`` command line; each command is a thin layer over the API of the same name.
+
+    cosim build [--force] [DIR ...]       C sources -> fmus/*.fmu (cosim.build.build_all)
+    cosim list                            FMUs and their variables
+    cosim simulate FMU [options]          one plant, event-located (cosim.master.simulate_plant)
+    cosim demo [--out DIR]                every plant's default experiment: CSV, PNG, summary
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from .build import ROOT, BuildError, build_all
+from .fmu import FMU, FMUError
+from .spec import SpecError
+
+FMU_DIR = ROOT / "fmus"
+
+
+def _find_fmu(name: str) -> Path:
+    p = Path(name)
+    if p.suffix == ".fmu" and p.exists():
+        return p
+    candidate = FMU_DIR / f"{name}.fmu"
+    if candidate.exists():
+        return candidate
+    known = ", ".join(sorted(f.stem for f in FMU_DIR.glob("*.fmu"))) or "none: run `cosim build`"
+    raise SystemExit(f"cosim: no FMU '{name}' (known: {known})")
+
+
+def _parse_sets(items: list[str]) -> dict[str, float]:
+    values = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"cosim: --set {item!r} must look like name=value")
+        try:
+            values[name] = float(value)
+        except ValueError:
+            raise SystemExit(f"cosim: --set {name}={value!r}: the value must be a number") from None
+    return values
+
+
+def plot_signals(fmu: FMU) -> list[str]:
+    """Positions and velocities of the plant, then its energy if it has one."""
+    outs = fmu.names("output")
+    params = set(fmu.names("parameter"))
+    coords = [n for n in outs if n + "0" in params]
+    return coords + [n for n in ("energy",) if n in outs]
+
+
+def run_default(path: Path, out_dir: Path | None, sets: dict | None = None, stop=None, step=None,
+                locate_events=True, csv=None, png=None, quiet=False) -> dict:
+    from .master import simulate_plant
+    from .results import plot, write_csv
+
+    with FMU(path) as fmu:
+        exp = fmu.md.defaultExperiment
+        stop = float(stop if stop is not None else (exp.stopTime if exp and exp.stopTime else 1.0))
+        step = float(step if step is not None else (exp.stepSize if exp and exp.stepSize else stop / 500))
+        start = float(exp.startTime if exp and exp.startTime else 0.0)
+        for name in (sets or {}):
+            fmu.variable(name)
+        fmu.initialize(parameters=sets, start_time=start, stop_time=stop)
+        t0 = time.perf_counter()
+        result = simulate_plant(fmu, stop, step, locate_events=locate_events)
+        wall = time.perf_counter() - t0
+        name = fmu.md.modelName
+        if out_dir is not None:
+            csv = csv or out_dir / f"{name}.csv"
+            png = png or out_dir / f"{name}.png"
+        written = []
+        if csv:
+            written.append(write_csv(result, csv))
+        if png:
+            written.append(plot(result, png, plot_signals(fmu), title=f"{name}: {fmu.md.description}"))
+        summary = {
+            "model": name, "stop": stop, "step": step, "wall_s": wall, "steps": result.steps,
+            "rollbacks": result.rollbacks, "impacts": int(result["impacts"][-1]), "events": len(result.events),
+            "last_event": result.events[-1] if result.events else None, "files": [str(p) for p in written],
+        }
+        if not quiet:
+            print(f"{name}: {stop} s in {wall:.3f} s wall, {result.steps} steps, {result.rollbacks} rollbacks, "
+                  f"{summary['impacts']} impacts, last event {summary['last_event']}")
+            for p in written:
+                print(f"  wrote {p}")
+        return summary
+
+
+def cmd_build(args) -> int:
+    roots = [Path(d) for d in args.dirs] or None
+    build_all(roots, force=args.force)
+    return 0
+
+
+def cmd_list(args) -> int:
+    fmus = sorted(FMU_DIR.glob("*.fmu"))
+    if not fmus:
+        print("no FMUs in fmus/: run `cosim build`")
+    for path in fmus:
+        with FMU(path) as fmu:
+            print(f"{fmu.md.modelName}: {fmu.md.description}")
+            for causality in ("parameter", "input", "output"):
+                items = []
+                for v in fmu.md.modelVariables:
+                    if v.causality == causality:
+                        unit = f" [{v.unit}]" if getattr(v, "unit", None) else ""
+                        start = f"={v.start}" if v.start is not None else ""
+                        items.append(f"{v.name}{start}{unit}")
+                print(f"  {causality}s: {', '.join(items)}")
+    return 0
+
+
+def cmd_simulate(args) -> int:
+    run_default(_find_fmu(args.fmu), None, _parse_sets(args.set), args.stop, args.step,
+                not args.no_event_location, args.csv, args.plot)
+    return 0
+
+
+def cmd_demo(args) -> int:
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    plants = sorted(p for p in FMU_DIR.glob("*.fmu") if (ROOT / "plant_src").exists())
+    lines = ["# cosim demo", "", "Each plant's default experiment, event-located (one communication point per event).", "",
+             "| model | stop [s] | step [s] | wall [s] | steps | rollbacks | impacts | events | last event |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    from .build import model_dirs
+    from .spec import load_spec
+    product = {load_spec(d / "model.toml").model_name for d in model_dirs(ROOT / "plant_src", ROOT / "controllers")}
+    for path in plants:
+        if path.stem not in product:
+            continue
+        s = run_default(path, out)
+        ev = f"{s['last_event'][1]} at {s['last_event'][0]:.12g} s" if s["last_event"] else "-"
+        lines.append(f"| {s['model']} | {s['stop']} | {s['step']} | {s['wall_s']:.3f} | {s['steps']} | "
+                     f"{s['rollbacks']} | {s['impacts']} | {s['events']} | {ev} |")
+    (out / "summary.md").write_text("\n".join(lines) + "\n")
+    print(f"wrote {out / 'summary.md'}")
+    return 0
+
+
+def make_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="cosim", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("build", help="compile plant_src/ and controllers/ into fmus/*.fmu")
+    p.add_argument("dirs", nargs="*", help="folders holding model folders (default: plant_src controllers)")
+    p.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    p.set_defaults(func=cmd_build)
+    p = sub.add_parser("list", help="FMUs and their variables")
+    p.set_defaults(func=cmd_list)
+    p = sub.add_parser("simulate", help="simulate one plant FMU with event location")
+    p.add_argument("fmu", help="model name (in fmus/) or path to an .fmu")
+    p.add_argument("--stop", type=float, help="stop time [s] (default: the DefaultExperiment)")
+    p.add_argument("--step", type=float, help="communication step [s] (default: the DefaultExperiment)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="parameter or start value")
+    p.add_argument("--csv", type=Path, help="write the samples as CSV")
+    p.add_argument("--plot", type=Path, help="write a PNG plot")
+    p.add_argument("--no-event-location", action="store_true", help="fixed grid: events are not communication points")
+    p.set_defaults(func=cmd_simulate)
+    p = sub.add_parser("demo", help="run every plant's default experiment, write CSV, PNG and summary")
+    p.add_argument("--out", default=str(ROOT / "out"), help="output folder (default: out/)")
+    p.set_defaults(func=cmd_demo)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = make_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (SpecError, BuildError, FMUError, KeyError, FileNotFoundError) as err:
+        msg = err.args[0] if isinstance(err, KeyError) and err.args else err
+        print(f"cosim: {msg}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,31 @@
+"""Shared fixtures: every FMU is built once per session (the build skips what is up to date)."""
+from pathlib import Path
+
+import pytest
+
+from cosim.build import ROOT, build_all
+from cosim.fmu import FMU
+
+TEST_PLANTS = Path(__file__).parent / "plants"
+
+
+@pytest.fixture(scope="session")
+def fmus() -> dict[str, Path]:
+    """Model name -> .fmu path, for the product's FMUs and the test plants."""
+    paths = build_all([ROOT / "plant_src", ROOT / "controllers", TEST_PLANTS], ROOT / "fmus", log=None)
+    return {p.stem: p for p in paths}
+
+
+@pytest.fixture
+def open_fmu(fmus):
+    """open_fmu("BouncingBall") -> a fresh FMU instance, closed after the test."""
+    opened = []
+
+    def _open(name, instance_name=None):
+        fmu = FMU(fmus[name], instance_name=instance_name)
+        opened.append(fmu)
+        return fmu
+
+    yield _open
+    for fmu in opened:
+        fmu.close()
