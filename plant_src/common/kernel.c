@@ -76,7 +76,7 @@ static void evaluate(const FmuState *s, double t, const double *q, const double 
     for (int j = 0; j < NC; j++) if (held[j]) C[nc++] = j;
     memcpy(ev->a, ev->MinvF, sizeof ev->a);
     if (nc == 0) return;
-    double D[NC * NC], lam[NC];
+    double D[NC * NC] = {0}, lam[NC] = {0};
     for (int i = 0; i < nc; i++) {
         for (int k = 0; k < nc; k++) D[i * nc + k] = dot(NQ, &ev->W[C[i] * NQ], &ev->MinvWT[C[k] * NQ]);
         lam[i] = -(dot(NQ, &ev->W[C[i] * NQ], ev->MinvF) + ev->Wdv[C[i]]);
@@ -182,7 +182,7 @@ static int project(FmuState *s, double t) {
         evaluate(s, t, m->q, m->v, none, &ev);
         if (!ev.ok) return 0;
         int C[NC], nc = 0;
-        double D[NC * NC], r[NC], worst = 0.0;
+        double D[NC * NC] = {0}, r[NC] = {0}, worst = 0.0;
         for (int j = 0; j < NC; j++) if (m->closed[j]) C[nc++] = j;
         for (int i = 0; i < nc; i++) {
             for (int k = 0; k < nc; k++) D[i * nc + k] = dot(NQ, &ev.W[C[i] * NQ], &ev.MinvWT[C[k] * NQ]);
@@ -214,7 +214,7 @@ static int decide_contacts(FmuState *s, double t, Message *err) {
         if (m->closed[j] || (ev.f[j] <= gap_tol(s) && fabs(w) <= VEL_TOL)) K[nk++] = j;
     }
     if (nk == 0) return 1;
-    double D[NC * NC], b[NC], lam[NC], acc[NC], scale = 0.0;
+    double D[NC * NC] = {0}, b[NC] = {0}, lam[NC], acc[NC], scale = 0.0;
     for (int i = 0; i < nk; i++) {
         for (int k = 0; k < nk; k++) D[i * nk + k] = dot(NQ, &ev.W[K[i] * NQ], &ev.MinvWT[K[k] * NQ]);
         b[i] = dot(NQ, &ev.W[K[i] * NQ], ev.MinvF) + ev.Wdv[K[i]];
@@ -241,7 +241,7 @@ static int decide_contacts(FmuState *s, double t, Message *err) {
 /* Solves the impact LCP over `act` from velocity vm; eff_e is the restitution used per contact. */
 static int impact_lcp(const Eval *ev, const int *act, int na, const double *eff_e, const double *vm,
                       double *P, double *vp) {
-    double D[NC * NC], b[NC], w[NC];
+    double D[NC * NC] = {0}, b[NC] = {0}, w[NC];
     for (int i = 0; i < na; i++) {
         for (int k = 0; k < na; k++) D[i * na + k] = dot(NQ, &ev->W[act[i] * NQ], &ev->MinvWT[act[k] * NQ]);
         b[i] = (1.0 + eff_e[i]) * dot(NQ, &ev->W[act[i] * NQ], vm);
