@@ -53,6 +53,7 @@ class FMU:
         self._call(self.slave.instantiate, callbacks=self._callbacks)
         self.time = 0.0
         self.initialized = False
+        self._fresh = True   # instantiated and never touched: no reset needed
 
     # ------------------------------------------------------------ plumbing
 
@@ -114,8 +115,10 @@ class FMU:
     def initialize(self, parameters: dict | None = None, start_time: float = 0.0, stop_time: float | None = None,
                    tolerance: float | None = None) -> None:
         """setupExperiment, start values, initialization mode; leaves the FMU at ``start_time``."""
-        if self.initialized:
+        if not self._fresh:
             self._call(self.slave.reset)
+        self._fresh = False
+        self.initialized = False
         self._call(self.slave.setupExperiment, tolerance=tolerance, startTime=start_time, stopTime=stop_time)
         for name, value in (parameters or {}).items():
             self.set(name, value)
@@ -125,6 +128,7 @@ class FMU:
         self.initialized = True
 
     def step(self, t: float, h: float) -> None:
+        self._fresh = False
         self._call(self.slave.doStep, currentCommunicationPoint=t, communicationStepSize=h)
         self.time = t + h
 

@@ -1,0 +1,124 @@
+"""The nonsmooth kernel through the FMU API, on LinearProbe (M q'' = F + W^T lambda, f = W q + c).
+
+Impact (Newton/Moreau in the kinetic metric, bourgeot-brogliato-2005 eqs. 2-4):
+    0 <= P  _|_  W_A v+ + e W_A v- >= 0,   v+ = v- + M^-1 W_A^T P,
+and with a common e the kinetic energy changes by -1/2 (1-e)/(1+e) (v+ - v-)^T M (v+ - v-).
+Persistent contact (bourgeot-brogliato-2005 eqs. 20-26): on the closed set C,
+    lambda = -(W_C M^-1 W_C^T)^-1 W_C M^-1 F,   q'' = M^-1 (F + W_C^T lambda).
+"""
+import numpy as np
+import pytest
+
+from cosim.master import simulate_plant
+
+N = 4
+
+
+def random_spd(rng):
+    A = rng.normal(size=(N, N))
+    return A @ A.T + N * np.eye(N)
+
+
+def probe_parameters(M, W, c, e, q0, v0):
+    p = {}
+    for i in range(N):
+        for k in range(i, N):
+            p[f"M{i + 1}{k + 1}"] = M[i, k]
+        for k in range(N):
+            p[f"W{i + 1}{k + 1}"] = W[i, k]
+        p[f"c{i + 1}"] = c[i]
+        p[f"e{i + 1}"] = e[i]
+        p[f"q{i + 1}0"] = q0[i]
+        p[f"v{i + 1}0"] = v0[i]
+    return p
+
+
+def read(fmu, fmt):
+    return np.array([fmu.get(fmt.format(i + 1)) for i in range(N)])
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("n_active", [2, 3, 4])
+@pytest.mark.parametrize("e", [0.0, 0.4, 1.0])
+def test_simultaneous_impact_solves_the_lcp_and_loses_the_right_energy(open_fmu, seed, n_active, e):
+    rng = np.random.default_rng(100 * seed + n_active)
+    M = random_spd(rng)
+    W = rng.normal(size=(N, N)) + 2 * np.eye(N)
+    # the first n_active gaps close together at t_star, approaching; the others stay far
+    w_minus = np.where(np.arange(N) < n_active, -rng.uniform(0.5, 1.5, N), rng.uniform(0.5, 1.5, N))
+    v0 = np.linalg.solve(W, w_minus)
+    t_star = 0.1
+    c = np.where(np.arange(N) < n_active, -W @ (v0 * t_star), 10.0)
+    fmu = open_fmu("LinearProbe")
+    fmu.initialize(parameters=probe_parameters(M, W, c, [e] * N, np.zeros(N), v0))
+    r = simulate_plant(fmu, 0.2, 0.15)
+    impact_times = r.impact_times()
+    assert len(impact_times) == 1 and abs(impact_times[0] - t_star) < 1e-13
+    i = np.searchsorted(r.time, impact_times[0])
+    v_pre = np.array([r[f"v{k + 1}_pre"][i] for k in range(N)])
+    v_post = np.array([r[f"v{k + 1}"][i] for k in range(N)])
+    P = np.array([r[f"impulse_c{k + 1}"][i] for k in range(N)])
+    np.testing.assert_allclose(v_pre, v0, atol=1e-13)
+    # v+ = v- + M^-1 W^T P, with impulses only on the struck contacts
+    np.testing.assert_allclose(M @ (v_post - v_pre), W.T @ P, atol=1e-10)
+    assert np.all(P[n_active:] == 0.0)
+    # complementarity 0 <= P _|_ W v+ + e W v- >= 0
+    s = W @ v_post + e * (W @ v_pre)
+    scale = np.abs(W @ v_pre).max()
+    assert np.all(P >= -1e-12) and np.all(s[:n_active] >= -1e-10 * scale)
+    np.testing.assert_allclose(P * s, 0.0, atol=1e-10 * scale * max(P.max(), 1.0))
+    assert P.max() > 0.1
+    # kinetic energy: T+ - T- = -1/2 (1-e)/(1+e) dv^T M dv
+    dv = v_post - v_pre
+    dT = 0.5 * v_post @ M @ v_post - 0.5 * v_pre @ M @ v_pre
+    np.testing.assert_allclose(dT, -0.5 * (1 - e) / (1 + e) * dv @ M @ dv, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_persistent_contact_on_two_contacts_then_detachment(open_fmu, seed):
+    """Two closed contacts under a constant force slide with constant acceleration and the
+    contact forces of the acceleration LCP; a force ramp then makes lambda_1 reach zero at a known
+    instant, when contact 1 detaches while contact 2 stays closed."""
+    rng = np.random.default_rng(seed)
+    M = random_spd(rng)
+    W = rng.normal(size=(N, N)) + 2 * np.eye(N)
+    Minv = np.linalg.inv(M)
+    Wc = W[:2]
+    D = Wc @ Minv @ Wc.T
+    # a force pressing both contacts with lambda = (1, 2), plus a part that moves tangentially
+    lam_target = np.array([1.0, 2.0])
+    F0 = -Wc.T @ lam_target + M @ (np.eye(N) - Minv @ Wc.T @ np.linalg.solve(D, Wc)) @ rng.normal(size=N)
+    null = np.linalg.svd(Wc)[2][2:]               # W_c v0 = 0: sliding, not leaving
+    v0 = null.T @ rng.normal(size=2)
+    c = np.array([0.0, 0.0, 1e3, 1e3])            # q0 = 0 is on both contacts, the others far
+    fmu = open_fmu("LinearProbe")
+    params = probe_parameters(M, W, c, [0.5] * N, np.zeros(N), v0)
+    for i in range(N):
+        params[f"F{i + 1}"] = F0[i]
+    fmu.initialize(parameters=params)
+    lam0 = -np.linalg.solve(D, Wc @ Minv @ F0)
+    np.testing.assert_allclose(lam0, lam_target, atol=1e-10)
+    acc = Minv @ (F0 + Wc.T @ lam0)
+    r = simulate_plant(fmu, 0.5, 0.05)
+    q = np.column_stack([r[f"q{i + 1}"] for i in range(N)])
+    np.testing.assert_allclose(q, np.outer(r.time, v0) + 0.5 * np.outer(r.time ** 2, acc), atol=1e-11)
+    for j in range(2):
+        np.testing.assert_allclose(r[f"lambda_c{j + 1}"], lam_target[j], atol=1e-10)
+        assert np.all(r[f"closed_c{j + 1}"] == 1)
+        assert np.max(np.abs(r[f"gap_c{j + 1}"])) < 1e-12
+    assert r["impacts"][-1] == 0 and not r.events
+    # ramp F = F0 + t F1 with dlambda/dt = (-1, 0.5): lambda_1 = 0 at 1 s after the ramp starts
+    F1 = -Wc.T @ np.array([-1.0, 0.5])
+    t_ramp = fmu.time
+    for i in range(N):
+        fmu.set(f"F{i + 1}", F0[i])
+        fmu.set_input_derivative(f"F{i + 1}", 1, F1[i])
+    r2 = simulate_plant(fmu, t_ramp + 1.5, 0.05)
+    detach = [t for t, kind in r2.events if kind == "detachment"]
+    assert len(detach) == 1 and abs(detach[0] - (t_ramp + 1.0)) < 1e-9
+    before = r2.time < t_ramp + 1.0 - 1e-9
+    np.testing.assert_allclose(r2["lambda_c1"][before], 1.0 - (r2.time[before] - t_ramp), atol=1e-9)
+    after = r2.time > t_ramp + 1.0 + 1e-9
+    assert np.all(r2["closed_c1"][after] == 0) and np.all(r2["closed_c2"] == 1)
+    assert np.all(r2["gap_c1"][after] > 0.0)
+    assert np.all(r2["lambda_c2"] > 0.0)
