@@ -75,7 +75,7 @@ def run_default(path: Path, out_dir: Path | None, sets: dict | None = None, stop
         if csv:
             written.append(write_csv(result, csv))
         if png:
-            written.append(plot(result, png, plot_signals(fmu), title=f"{name}: {fmu.md.description}"))
+            written.append(plot(result, png, plot_signals(fmu), title=name))
         summary = {
             "model": name, "stop": stop, "step": step, "wall_s": wall, "steps": result.steps,
             "rollbacks": result.rollbacks, "impacts": int(result["impacts"][-1]), "events": len(result.events),

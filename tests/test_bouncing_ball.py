@@ -101,3 +101,19 @@ def test_fixed_grid_without_event_location_misses_the_instants(ball):
     ball.initialize(parameters={"e": 0.8})
     r2 = simulate_plant(ball, 2.0, 0.01)
     np.testing.assert_allclose(r2.impact_times()[:2], expected[:2], atol=1e-12)
+
+
+def test_impact_at_the_end_of_a_step_is_processed_not_skipped(ball):
+    """A step that ends on the impact instant (as the master's rollback makes it) processes the
+    impact within that step, whether the located root falls just inside or just outside it."""
+    t1 = np.sqrt(2 / G)
+    for t_end in (t1, np.nextafter(t1, 0), np.nextafter(t1, 1)):
+        ball.initialize(parameters={"e": 0.8})
+        ball.step(0.0, t_end)
+        assert ball.get("impacts") == 1
+        assert abs(ball.get("v") - 0.8 * G * t1) < 1e-12
+        assert abs(ball.get("v_pre") + G * t1) < 1e-12
+        assert abs(ball.get("t_event") - t1) < 1e-15
+    ball.initialize(parameters={"e": 0.8})
+    ball.step(0.0, t1 - 1e-9)
+    assert ball.get("impacts") == 0 and ball.get("v") < 0

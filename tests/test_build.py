@@ -1,0 +1,102 @@
+"""cosim build: generated description, exported symbols, GUID, incremental rebuild, errors, and
+the FMU's own sources rebuilt by `fmpy compile`."""
+import shutil
+import subprocess
+import sys
+import zipfile
+
+import fmpy
+import pytest
+
+from cosim.build import ROOT, BuildError, build_model
+from cosim.fmu import FMU
+from cosim.master import simulate_plant
+from cosim.spec import SpecError, load_spec
+
+FMI2_FUNCTIONS = sorted("""
+fmi2GetTypesPlatform fmi2GetVersion fmi2SetDebugLogging fmi2Instantiate fmi2FreeInstance
+fmi2SetupExperiment fmi2EnterInitializationMode fmi2ExitInitializationMode fmi2Terminate fmi2Reset
+fmi2GetReal fmi2GetInteger fmi2GetBoolean fmi2GetString fmi2SetReal fmi2SetInteger fmi2SetBoolean
+fmi2SetString fmi2GetFMUstate fmi2SetFMUstate fmi2FreeFMUstate fmi2SerializedFMUstateSize
+fmi2SerializeFMUstate fmi2DeSerializeFMUstate fmi2GetDirectionalDerivative
+fmi2SetRealInputDerivatives fmi2GetRealOutputDerivatives fmi2DoStep fmi2CancelStep fmi2GetStatus
+fmi2GetRealStatus fmi2GetIntegerStatus fmi2GetBooleanStatus fmi2GetStringStatus""".split())
+
+
+@pytest.mark.parametrize("name", ["BouncingBall", "CircleBilliard"])
+def test_binary_exports_exactly_the_fmi2_api_and_links_libm(fmus, tmp_path, name):
+    with zipfile.ZipFile(fmus[name]) as z:
+        z.extractall(tmp_path)
+        names = set(z.namelist())
+    so = tmp_path / "binaries" / fmpy.platform / f"{name}.so"
+    out = subprocess.run(["nm", "-D", "--defined-only", str(so)], capture_output=True, text=True, check=True).stdout
+    exported = sorted(line.split()[-1] for line in out.splitlines() if line.strip())
+    assert exported == FMI2_FUNCTIONS
+    needed = subprocess.run(["readelf", "-d", str(so)], capture_output=True, text=True, check=True).stdout
+    assert "libm.so" in needed
+    md = fmpy.read_model_description(str(fmus[name]))
+    cs = md.coSimulation
+    assert cs.canHandleVariableCommunicationStepSize and cs.canGetAndSetFMUstate and cs.canSerializeFMUstate
+    assert cs.canInterpolateInputs and cs.maxOutputDerivativeOrder >= 1
+    sources = md.buildConfigurations[0].sourceFileSets[0].sourceFiles
+    assert sources and all(f"sources/{f}" in names for f in sources)
+
+
+def copy_plant(tmp_path, folder="bouncing_ball"):
+    dst = tmp_path / "src" / folder
+    shutil.copytree(ROOT / "plant_src" / folder, dst)
+    return dst
+
+
+def test_guid_tracks_sources_and_rebuilds_only_what_changed(tmp_path):
+    src = copy_plant(tmp_path)
+    out = tmp_path / "fmus"
+    fmu, rebuilt = build_model(src, out, build_root=tmp_path / "build")
+    guid = fmpy.read_model_description(str(fmu)).guid
+    assert rebuilt
+    _, rebuilt = build_model(src, out, build_root=tmp_path / "build")
+    assert not rebuilt
+    (src / "model.c").write_text((src / "model.c").read_text() + "\n/* a change */\n")
+    fmu, rebuilt = build_model(src, out, build_root=tmp_path / "build")
+    assert rebuilt and fmpy.read_model_description(str(fmu)).guid != guid
+
+
+def test_compiler_error_names_the_plant_and_the_file(tmp_path):
+    src = copy_plant(tmp_path)
+    (src / "model.c").write_text((src / "model.c").read_text().replace("M[0] = p[V_m];", "M[0] = p[V_mass];"))
+    with pytest.raises(BuildError) as err:
+        build_model(src, tmp_path / "fmus", build_root=tmp_path / "build")
+    assert "BouncingBall" in str(err.value) and "model.c" in str(err.value) and "V_mass" in str(err.value)
+
+
+@pytest.mark.parametrize("edit, words", [
+    (("positive = true", "positiv = true"), ["model.toml", "parameters[0].positiv", "valid keys"]),
+    (('restitution = "e"', 'restitution = "ee"'), ["contacts[0].restitution", "'ee'", "names no parameter"]),
+    (('name = "g"', 'name = "m"'), ["'m' is defined twice"]),
+    (('start = 9.81', 'start = "fast"'), ["parameters[1].start", "int or float"]),
+])
+def test_spec_errors_name_the_file_and_the_key(tmp_path, edit, words):
+    src = copy_plant(tmp_path)
+    spec = src / "model.toml"
+    text = spec.read_text()
+    assert edit[0] in text
+    spec.write_text(text.replace(edit[0], edit[1], 1))
+    with pytest.raises(SpecError) as err:
+        load_spec(spec)
+    for w in words:
+        assert w in str(err.value), str(err.value)
+
+
+def test_fmpy_compile_rebuilds_the_binary_from_the_shipped_sources(fmus, tmp_path):
+    copy = tmp_path / "BouncingBall.fmu"
+    shutil.copy(fmus["BouncingBall"], copy)
+    proc = subprocess.run([sys.executable, "-m", "fmpy", "compile", str(copy)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    results = []
+    for path in (fmus["BouncingBall"], copy):
+        with FMU(path) as ball:
+            ball.initialize(parameters={"e": 0.7})
+            results.append(simulate_plant(ball, 3.0, 0.01, outputs=["h", "v"]))
+    assert len(results[0].time) == len(results[1].time)
+    assert abs(results[0].impact_times() - results[1].impact_times()).max() < 1e-12
+    assert abs(results[0]["h"] - results[1]["h"]).max() < 1e-12
