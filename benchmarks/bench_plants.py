@@ -102,10 +102,11 @@ def ball_scipy(rtol: float, atol: float, samples: float | None = None):
         return y[0]
     floor.terminal, floor.direction = True, -1
 
-    t, y, impacts = 0.0, [BALL["h0"], BALL["v0"]], []
+    t, y, impacts, out = 0.0, [BALL["h0"], BALL["v0"]], [], []
     while t < BALL_STOP:
         t_eval = grid_in(t, BALL_STOP, samples) if samples else None
         sol = solve_ivp(rhs, (t, BALL_STOP), y, rtol=rtol, atol=atol, events=floor, t_eval=t_eval)
+        out.append(sol.y)
         if sol.status != 1:              # reached the stop time in flight
             return np.array(impacts), np.inf
         t = sol.t_events[0][0]
@@ -123,6 +124,23 @@ def ball_fmu_grid(fmu: FMU, step: float):
     closed = [t for t, kind in res.events if kind == "contact closed"]
     return dict(impacts=res.impact_times(), t_rest=closed[0] if closed else np.inf, steps=res.steps,
                 rollbacks=res.rollbacks, final=(fmu.get("h"), fmu.get("v"), fmu.get("in_contact")))
+
+
+def fmu_plain_steps(fmu: FMU, parameters: dict, stop: float, step: float):
+    """doSteps of ``step`` without rollback; the impact time is read from t_event whenever a
+    step held exactly one impact (NaN where it held several). Returns (those times, the number
+    of impacts and t_event at the end)."""
+    fmu.initialize(parameters=parameters)
+    times, n, k, t = [], 0, 1, 0.0
+    while t < stop:
+        t_next = min(k * step, stop)
+        fmu.step(t, t_next - t)
+        m = fmu.get("impacts")
+        if m > n:
+            times += [fmu.get("t_event") if m == n + 1 else np.nan] * (m - n)
+            n = m
+        t, k = t_next, k + 1
+    return np.array(times), n, fmu.get("t_event")
 
 
 def ball_fmu_one_step(fmu: FMU):
@@ -186,10 +204,11 @@ def billiard_scipy(rtol: float, atol: float, n: int = N_IMPACTS, samples: float 
 
     t = 0.0
     y = np.array([BILLIARD["x0"], BILLIARD["y0"], BILLIARD["vx0"], BILLIARD["vy0"]])
-    impacts = np.empty(n)
+    impacts, out = np.empty(n), []
     for k in range(n):
         t_eval = grid_in(t, t + 10.0, samples) if samples else None
         sol = solve_ivp(rhs, (t, t + 10.0), y, rtol=rtol, atol=atol, events=circle, t_eval=t_eval)
+        out.append(sol.y)
         if sol.status != 1:
             raise RuntimeError(f"scipy billiard: no impact within 10 s after t = {t}")
         t = sol.t_events[0][0]

@@ -74,3 +74,25 @@ def test_ngon_hits_the_circle_at_every_integer(billiard, N):
     beta = 2 * np.pi / N
     np.testing.assert_allclose(r["x"][at], np.cos(k * beta), atol=1e-11)
     np.testing.assert_allclose(r["y"][at], np.sin(k * beta), atol=1e-11)
+
+
+def test_accumulation_while_sliding_then_persistent_contact_on_the_circle(billiard):
+    """A constant force ux = 1 throws the body obliquely at the circle with e = 0.5: the impacts
+    accumulate while it slides, the contact closes, and it then slides frictionless on the
+    curved constraint: |q| = R, energy m|v|^2/2 - ux x conserved, and the radial balance gives the
+    contact force lambda = ux x / R + m |v|^2 / R (the gap's normal is -q/R)."""
+    billiard.initialize(parameters={"e": 0.5, "x0": 0.0, "y0": 0.5, "vx0": 0.0, "vy0": 0.0})
+    billiard.set("ux", 1.0)
+    r = simulate_plant(billiard, 20.0, 0.01)
+    closed = [t for t, kind in r.events if kind == "contact closed"]
+    assert len(closed) == 1 and r["impacts"][-1] > 5
+    after = r.time > closed[0]
+    assert after.sum() > 1500 and np.all(r["closed_circle"][after] == 1)
+    x, y, vx, vy = r["x"][after], r["y"][after], r["vx"][after], r["vy"][after]
+    assert np.max(np.abs(np.hypot(x, y) - 1.0)) < 1e-12
+    assert np.max(np.abs(x * vx + y * vy)) < 1e-12          # velocity tangent to the circle
+    energy = 0.5 * (vx ** 2 + vy ** 2) - x
+    assert np.ptp(energy) < 1e-11
+    np.testing.assert_allclose(r["lambda_circle"][after], x + vx ** 2 + vy ** 2, atol=1e-9)
+    assert np.ptp(y) > 0.5                                   # it really slides, far along the circle
+    assert not any(t > closed[0] for t, _ in r.events)
