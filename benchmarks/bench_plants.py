@@ -269,6 +269,7 @@ def main(argv=None) -> int:
     try:
         ta, ra = best_of(lambda: ball_fmu_grid(ball, OUTPUT_STEP), args.repeat)
         tb, rb = best_of(lambda: ball_fmu_one_step(ball), max(args.repeat, 20))
+        tp, (_, n_p, tev_p) = best_of(lambda: fmu_plain_steps(ball, BALL, BALL_STOP, COARSE_STEP), max(args.repeat, 20))
         tc, rc = best_of(lambda: ball_fmu_grid(ball, COARSE_STEP), args.repeat)
     finally:
         ball.close()
@@ -277,20 +278,27 @@ def main(argv=None) -> int:
     sweep = []
     for rtol in SWEEP:
         t, (imp, t_rest) = best_of(lambda: ball_scipy(rtol, 1e-2 * rtol), args.repeat)
-        sweep.append(dict(rtol=rtol, time=t, err=np.max(np.abs(imp[:N_BALL_CHECK] - t_ref)),
+        sweep.append(dict(rtol=rtol, time=t, err=np.max(np.abs(imp[:N_BALL_CHECK] - t_ref)), t_rest=t_rest,
                           extra=f"{len(imp)} impacts, rest at t_inf{t_rest - t_inf:+.1e} s"))
     ref = pick_matched(sweep, err_a)
+    ts, (imp_s, _) = best_of(lambda: ball_scipy(ref["rtol"], 1e-2 * ref["rtol"], samples=OUTPUT_STEP), args.repeat)
+    err_s = np.max(np.abs(imp_s[:N_BALL_CHECK] - t_ref))
     print_sweep("BouncingBall", sweep, ref, f"err = max |t_k - closed form|, k = 1..{N_BALL_CHECK}")
     print(f"  FMU (a): {len(ra['impacts'])} impacts, contact closed at t_inf{ra['t_rest'] - t_inf:+.1e} s, "
           f"{ra['steps']} doSteps ({ra['rollbacks']} rollbacks); at 10 s h, v, in_contact = {ra['final']}")
     print(f"  FMU (b): impacts = {rb['n']}, last event (kind {rb['kind']}) at t_inf{rb['t_event'] - t_inf:+.1e} s; "
           f"at 10 s h, v, in_contact = {rb['final']}")
+    print(f"  FMU (b'): impacts = {n_p}, last event at t_inf{tev_p - t_inf:+.1e} s")
     print(f"  FMU (c): {len(rc['impacts'])} impacts, {rc['steps']} doSteps ({rc['rollbacks']} rollbacks)")
     w = "BouncingBall 10 s"
-    rows += [(w, f"scipy RK45 rtol={ref['rtol']:.0e}", ref["time"], f"max|dt_k|={ref['err']:.1e}", ref["time"]),
-             (w, f"FMU (a) master, {OUTPUT_STEP} s grid", ta, f"max|dt_k|={err_a:.1e}", ref["time"]),
-             (w, "FMU (b) one doStep", tb, f"|t_acc-t_inf|={abs(rb['t_event'] - t_inf):.1e}", ref["time"]),
-             (w, f"FMU (c) master, {COARSE_STEP:g} s grid", tc, f"max|dt_k|={err_c:.1e}", ref["time"])]
+    rows += [(w, f"scipy RK45 rtol={ref['rtol']:.0e}", ref["time"],
+              f"max|dt_k|={ref['err']:.1e} |t_acc-t_inf|={abs(ref['t_rest'] - t_inf):.0e}", ref["time"]),
+             (w, f"scipy + {OUTPUT_STEP} s t_eval", ts, f"max|dt_k|={err_s:.1e}", ref["time"]),
+             (w, f"FMU (a) master {OUTPUT_STEP} s", ta,
+              f"max|dt_k|={err_a:.1e} |t_acc-t_inf|={abs(ra['t_rest'] - t_inf):.0e}", ref["time"]),
+             (w, "FMU (b) one doStep", tb, f"|t_acc-t_inf|={abs(rb['t_event'] - t_inf):.0e}", ref["time"]),
+             (w, f"FMU (b') {COARSE_STEP:g} s doSteps", tp, f"|t_acc-t_inf|={abs(tev_p - t_inf):.0e}", ref["time"]),
+             (w, f"FMU (c) master {COARSE_STEP:g} s", tc, f"max|dt_k|={err_c:.1e}", ref["time"])]
 
     # ------------------------------------------------------------ CircleBilliard
     exact, T = billiard_closed_form(N_IMPACTS)
@@ -302,6 +310,8 @@ def main(argv=None) -> int:
         ta, ra = best_of(lambda: billiard_fmu_grid(bil, stop, OUTPUT_STEP, ["x", "y", "vx", "vy", "impacts", "energy"]),
                          args.repeat)
         tb, rb = best_of(lambda: billiard_fmu_one_step(bil, stop), max(args.repeat, 20))
+        tp, (imp_p, n_p, _) = best_of(lambda: fmu_plain_steps(bil, BILLIARD, stop, COARSE_STEP), args.repeat)
+        e_p = bil.get("energy")
         tc, rc = best_of(lambda: billiard_fmu_grid(bil, stop, COARSE_STEP, ["impacts", "energy"]), args.repeat)
     finally:
         bil.close()
@@ -309,8 +319,8 @@ def main(argv=None) -> int:
     def imp_err(times):
         if len(times) != N_IMPACTS:
             return np.inf
-        return np.max(np.abs(times - exact64))
-    err_a, err_c = imp_err(ra["impacts"]), imp_err(rc["impacts"])
+        return np.max(np.abs(times - exact64))    # NaN (a step with 2 impacts) propagates
+    err_a, err_c, err_p = imp_err(ra["impacts"]), imp_err(rc["impacts"]), imp_err(imp_p)
     sweep = []
     for rtol in SWEEP:
         t, (imp, energy) = best_of(lambda: billiard_scipy(rtol, 1e-2 * rtol), args.repeat)
@@ -320,6 +330,8 @@ def main(argv=None) -> int:
     for s in sweep:
         s["extra"] += f", max|t_scipy - t_FMU(a)| = {s['dev']:.1e} s"
     ref = pick_matched(sweep, err_a)
+    ts, (imp_s, e_s) = best_of(lambda: billiard_scipy(ref["rtol"], 1e-2 * ref["rtol"], samples=OUTPUT_STEP),
+                               args.repeat)
     print(f"\nCircleBilliard: exact impact times t_k = t_1 + (k-1) T, t_1 = {float(exact[0]):.15f} s, "
           f"T = {T:.15f} s, t_{N_IMPACTS} = {float(exact[-1]):.12f} s;")
     print(f"  numpy reflection-by-reflection (float64) deviates from it by max {np.max(np.abs(refl - exact64)):.1e} s")
@@ -328,24 +340,30 @@ def main(argv=None) -> int:
           f"{ra['steps']} doSteps ({ra['rollbacks']} rollbacks), stop = {stop:.3f} s")
     print(f"  FMU (b): impacts = {rb['n']}, last impact at t_{N_IMPACTS}{rb['t_event'] - exact64[-1]:+.1e} s, "
           f"energy drift {rb['energy'] - E0_BILLIARD:+.1e} J")
+    print(f"  FMU (b'): impacts = {n_p}, energy drift {e_p - E0_BILLIARD:+.1e} J")
     print(f"  FMU (c): {len(rc['impacts'])} impacts, energy drift {rc['energy'] - E0_BILLIARD:+.1e} J, "
           f"{rc['steps']} doSteps ({rc['rollbacks']} rollbacks)")
-    w = f"CircleBilliard {N_IMPACTS} imp."
+    w = f"CircleBilliard {N_IMPACTS}"
     rows += [(w, f"scipy RK45 rtol={ref['rtol']:.0e}", ref["time"], f"max|dt_k|={ref['err']:.1e} dE={ref['dE']:+.0e}", ref["time"]),
-             (w, f"FMU (a) master, {OUTPUT_STEP} s grid", ta,
+             (w, f"scipy + {OUTPUT_STEP} s t_eval", ts,
+              f"max|dt_k|={imp_err(imp_s):.1e} dE={e_s - E0_BILLIARD:+.0e}", ref["time"]),
+             (w, f"FMU (a) master {OUTPUT_STEP} s", ta,
               f"max|dt_k|={err_a:.1e} dE={ra['energy'] - E0_BILLIARD:+.0e}", ref["time"]),
              (w, "FMU (b) one doStep", tb,
               f"|dt_1000|={abs(rb['t_event'] - exact64[-1]):.1e} dE={rb['energy'] - E0_BILLIARD:+.0e}", ref["time"]),
-             (w, f"FMU (c) master, {COARSE_STEP:g} s grid", tc,
+             (w, f"FMU (b') {COARSE_STEP:g} s doSteps", tp,
+              f"max|dt_k|={err_p:.1e} dE={e_p - E0_BILLIARD:+.0e}", ref["time"]),
+             (w, f"FMU (c) master {COARSE_STEP:g} s", tc,
               f"max|dt_k|={err_c:.1e} dE={rc['energy'] - E0_BILLIARD:+.0e}", ref["time"])]
 
     # ------------------------------------------------------------ table
-    print(f"\nBest of >= 3 runs; speed-up = t(scipy at matched accuracy) / t(variant); project target >= {TARGET:g}x")
-    head = f"{'workload':<22} {'variant':<26} {'wall [ms]':>10}  {'accuracy [s, J]':<30} {'speed-up':>9}"
+    print(f"\nBest of >= 3 runs; speed-up = t(scipy, events only, matched accuracy) / t(variant); "
+          f"project target >= {TARGET:g}x")
+    head = f"{'workload':<19} {'variant':<23} {'wall [ms]':>10}  {'accuracy [s, J]':<38} {'speed-up':>9}"
     print(head)
     print("-" * len(head))
     for workload, variant, t, acc, t_scipy in rows:
-        print(f"{workload:<22} {variant:<26} {fmt_ms(t)}  {acc:<30} {t_scipy / t:8.1f}x")
+        print(f"{workload:<19} {variant:<23} {fmt_ms(t)}  {acc:<38} {t_scipy / t:8.2f}x")
     return 0
 
 

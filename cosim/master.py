@@ -74,13 +74,9 @@ def simulate_plant(fmu: FMU, stop: float, step: float, outputs: list[str] | None
         result.steps += 1
         row = sample()
         if locate_events and row[i_events] > 0 and row[i_first] < t_next:
-            t_event = row[i_first]
             fmu.set_state(saved)
-            if t_event > t:
-                fmu.step(t, t_event - t)
-                result.steps += 1
-            else:
-                fmu.step(t, t_next - t)  # event at the step's start: already settled there
+            fmu.step(t, row[i_first] - t)
+            result.steps += 1
             result.rollbacks += 1
             row = sample()
             t_next = fmu.time

@@ -183,7 +183,8 @@ def load_spec(path: str | Path) -> Spec:
         out(c["impulse"], f"impulse of the last impact on {text}", variability="discrete")
         out(c["closed"], f"contact {text} closed (persistent contact)", type="Boolean", variability="discrete")
     out("t_event", "time of the last event (impact, contact closed, detachment)", "s", variability="discrete")
-    out("t_step_event", "time of the first event inside the last doStep (its end if none)", "s", variability="discrete")
+    out("t_step_event", "time of the first event after the start of the last doStep (its end if none)", "s",
+        variability="discrete")
     out("impacts", "number of impacts so far (a summed accumulation counts the impacts simulated before it)",
         type="Integer", variability="discrete")
     out("event_kind", "kind of the last event: 0 none, 1 impact, 2 contact closed, 3 detachment",

@@ -56,6 +56,12 @@ static double dot(int n, const double *a, const double *b) {
     return s;
 }
 
+/* Delassus matrix D = W_S M^-1 W_S^T of the contacts in `set` (bourgeot-brogliato-2005 eq. 3). */
+static void delassus(const Eval *ev, const int *set, int n, double *D) {
+    for (int i = 0; i < n; i++)
+        for (int k = 0; k < n; k++) D[i * n + k] = dot(NQ, &ev->W[set[i] * NQ], &ev->MinvWT[set[k] * NQ]);
+}
+
 /* Mechanics at (t, q, v) with the contacts in `held` bilateral; ev->ok = 0 if M or D_C is singular. */
 static void evaluate(const FmuState *s, double t, const double *q, const double *v, const int *held, Eval *ev) {
     double u[ALLOC(NU)];
@@ -77,10 +83,8 @@ static void evaluate(const FmuState *s, double t, const double *q, const double 
     memcpy(ev->a, ev->MinvF, sizeof ev->a);
     if (nc == 0) return;
     double D[NC * NC] = {0}, lam[NC] = {0};
-    for (int i = 0; i < nc; i++) {
-        for (int k = 0; k < nc; k++) D[i * nc + k] = dot(NQ, &ev->W[C[i] * NQ], &ev->MinvWT[C[k] * NQ]);
-        lam[i] = -(dot(NQ, &ev->W[C[i] * NQ], ev->MinvF) + ev->Wdv[C[i]]);
-    }
+    delassus(ev, C, nc, D);
+    for (int i = 0; i < nc; i++) lam[i] = -(dot(NQ, &ev->W[C[i] * NQ], ev->MinvF) + ev->Wdv[C[i]]);
     if (chol_factor(nc, D) != 0) { ev->ok = 0; return; }
     chol_solve(nc, D, lam);
     for (int i = 0; i < nc; i++) {
@@ -165,7 +169,12 @@ static void record_event(FmuState *s, int kind, double t) {
     MechState *m = &s->model;
     m->t_event = t;
     m->event_kind = kind;
-    if (m->step_events++ == 0) m->t_step_event = t;
+    m->step_events++;
+    /* events at the step's start happened at a communication point: the master need not find them */
+    if (t > m->t_step_start && !m->step_has_inner) {
+        m->step_has_inner = 1;
+        m->t_step_event = t;
+    }
 }
 
 /* Moves (q, v) onto the closed contacts: f_C(q) = 0 and W_C v = 0, in the kinetic metric. */
@@ -184,8 +193,8 @@ static int project(FmuState *s, double t) {
         int C[NC], nc = 0;
         double D[NC * NC] = {0}, r[NC] = {0}, worst = 0.0;
         for (int j = 0; j < NC; j++) if (m->closed[j]) C[nc++] = j;
+        delassus(&ev, C, nc, D);
         for (int i = 0; i < nc; i++) {
-            for (int k = 0; k < nc; k++) D[i * nc + k] = dot(NQ, &ev.W[C[i] * NQ], &ev.MinvWT[C[k] * NQ]);
             r[i] = pass < 3 ? ev.f[C[i]] : dot(NQ, &ev.W[C[i] * NQ], m->v);
             worst = fmax(worst, fabs(r[i]));
         }
@@ -199,15 +208,21 @@ static int project(FmuState *s, double t) {
     return 1;
 }
 
+/* Mechanics at the current state with no contact held: what the impact and contact LCPs need. */
+static int evaluate_unconstrained(const FmuState *s, double t, Eval *ev, Message *err) {
+    int none[NC];
+    memset(none, 0, sizeof none);
+    evaluate(s, t, s->model.q, s->model.v, none, ev);
+    if (!ev->ok) message_set(err, "the mass matrix is not positive definite at t = %.17g s", t);
+    return ev->ok;
+}
+
 /* The contact LCP over the held contacts and those touching with zero normal velocity decides
  * which contacts are closed. Returns 0 on failure. */
 static int decide_contacts(FmuState *s, double t, Message *err) {
     MechState *m = &s->model;
-    int none[NC];
-    memset(none, 0, sizeof none);
     Eval ev;
-    evaluate(s, t, m->q, m->v, none, &ev);
-    if (!ev.ok) { message_set(err, "the mass matrix is not positive definite at t = %.17g s", t); return 0; }
+    if (!evaluate_unconstrained(s, t, &ev, err)) return 0;
     int K[NC], nk = 0;
     for (int j = 0; j < NC; j++) {
         double w = dot(NQ, &ev.W[j * NQ], m->v);
@@ -215,8 +230,8 @@ static int decide_contacts(FmuState *s, double t, Message *err) {
     }
     if (nk == 0) return 1;
     double D[NC * NC] = {0}, b[NC] = {0}, lam[NC], acc[NC], scale = 0.0;
+    delassus(&ev, K, nk, D);
     for (int i = 0; i < nk; i++) {
-        for (int k = 0; k < nk; k++) D[i * nk + k] = dot(NQ, &ev.W[K[i] * NQ], &ev.MinvWT[K[k] * NQ]);
         b[i] = dot(NQ, &ev.W[K[i] * NQ], ev.MinvF) + ev.Wdv[K[i]];
         scale = fmax(scale, fabs(b[i]) / D[i * nk + i]);
     }
@@ -242,10 +257,8 @@ static int decide_contacts(FmuState *s, double t, Message *err) {
 static int impact_lcp(const Eval *ev, const int *act, int na, const double *eff_e, const double *vm,
                       double *P, double *vp) {
     double D[NC * NC] = {0}, b[NC] = {0}, w[NC];
-    for (int i = 0; i < na; i++) {
-        for (int k = 0; k < na; k++) D[i * na + k] = dot(NQ, &ev->W[act[i] * NQ], &ev->MinvWT[act[k] * NQ]);
-        b[i] = (1.0 + eff_e[i]) * dot(NQ, &ev->W[act[i] * NQ], vm);
-    }
+    delassus(ev, act, na, D);
+    for (int i = 0; i < na; i++) b[i] = (1.0 + eff_e[i]) * dot(NQ, &ev->W[act[i] * NQ], vm);
     if (lcp_lemke(na, D, b, P, w) != 0) return 0;
     memcpy(vp, vm, NQ * sizeof(double));
     for (int i = 0; i < na; i++)
@@ -256,11 +269,8 @@ static int impact_lcp(const Eval *ev, const int *act, int na, const double *eff_
 /* Impacts due now: open contacts touching with approaching velocity. Returns 0 on failure. */
 static int impact(FmuState *s, double t, Message *err) {
     MechState *m = &s->model;
-    int none[NC];
-    memset(none, 0, sizeof none);
     Eval ev;
-    evaluate(s, t, m->q, m->v, none, &ev);
-    if (!ev.ok) { message_set(err, "the mass matrix is not positive definite at t = %.17g s", t); return 0; }
+    if (!evaluate_unconstrained(s, t, &ev, err)) return 0;
     int act[NC], na = 0, approaching = 0;
     double e[NC], w[NC];
     for (int j = 0; j < NC; j++) {
@@ -448,6 +458,8 @@ int model_do_step(FmuState *s, double t_end, Message *err) {
     MechState *m = &s->model;
     double t = s->time, y[NY];
     m->step_events = 0;
+    m->step_has_inner = 0;
+    m->t_step_start = t;
     if (!settle(s, t, err)) return 0;
     while (t < t_end) {
         double t_stop = t_end;
@@ -544,7 +556,7 @@ void model_outputs(FmuState *s) {
         s->b[IDX_CLOSED[j]] = m->closed[j] && m->t_close[j] < 0.0;
     }
     s->r[R_T_EVENT] = m->t_event;
-    s->r[R_T_STEP_EVENT] = m->step_events ? m->t_step_event : s->time;
+    s->r[R_T_STEP_EVENT] = m->step_has_inner ? m->t_step_event : s->time;
     s->z[Z_IMPACTS] = m->impacts;
     s->z[Z_EVENT_KIND] = m->event_kind;
     s->z[Z_STEP_EVENTS] = m->step_events;

@@ -14,8 +14,10 @@ typedef struct {
     int impacts;
     double t_event;
     int event_kind;
-    int step_events;         /* events inside the last doStep, and the time of the first */
-    double t_step_event;
+    int step_events;         /* events in the last doStep, including any at its start */
+    double t_step_start;
+    double t_step_event;     /* first event after the start of the last doStep, or its end */
+    int step_has_inner;
     double v_pre[NQ];        /* velocities just before the last impact */
     double impulse[NC];      /* impulses of the last impact */
     double t_loop;           /* guard against a loop of events that makes no progress in time */
