@@ -13,12 +13,21 @@ scipy      ``solve_ivp`` (RK45, same Dormand-Prince 5(4) pair as the FMU kernel)
            Ball: restarts stop once the post-impact velocity is below sqrt(2 g zeno_gap), i.e. the
            next bounce would rise less than the FMU's ``zeno_gap`` (1e-10 m); the ball then rests
            at h = 0 and the remaining tail 2 v+ / (g (1 - e)) is added to give its rest time.
+           Billiard: reflection v+ = v- - 2 (v-.n) n, n = p / |p| at the event state.
            rtol is swept; the loosest rtol (atol = 1e-2 rtol) whose accuracy is within 2x of the
-           FMU's event-located run is the matched-accuracy reference for the speed-ups.
+           FMU's event-located run (a), or better, is the matched-accuracy reference for the
+           speed-ups (events only, no output samples). The same run with ``t_eval`` on the
+           0.01 s grid is shown as well, the like-for-like partner of (a).
 FMU (a)    ``cosim.master.simulate_plant`` with one doStep per 0.01 s output interval and
            rollback event location (every impact becomes a communication point).
 FMU (b)    one doStep over the whole horizon (kernel speed alone); t_event/impacts read at the end.
+FMU (b')   doSteps of 1 s without rollback; impacts/t_event read after each step.
 FMU (c)    ``simulate_plant`` on a coarse 1 s grid: rollback event location, few output samples.
+
+Accuracy: ball, max |t_k - closed form| over the first 30 impacts and the error of the
+accumulation (rest) time; billiard, max |t_k - exact| over the 1000 impacts against the closed
+form t_k = t_1 + (k-1) T (checked against a numpy reflection-by-reflection computation) and the
+energy drift. Variants that only see the end state report the last event's error instead.
 
 Each FMU run includes ``initialize`` (reset, parameters, initialization mode), not the one-off
 unzip and instantiation. Times are the best of several runs (time.perf_counter). Nothing here
@@ -243,11 +252,17 @@ def fmt_ms(t: float) -> str:
     return f"{1e3 * t:10.3f}"
 
 
-def print_sweep(name: str, sweep: list[dict], chosen: dict, what: str):
+def print_sweep(name: str, sweep: list[dict], chosen: dict, what: str, ours: float):
     print(f"\n{name}: scipy solve_ivp(RK45) tolerance sweep (atol = 1e-2 rtol), {what}")
     for s in sweep:
         mark = "  <- matched-accuracy reference" if s is chosen else ""
         print(f"  rtol={s['rtol']:7.0e}  {fmt_ms(s['time'])} ms  err={s['err']:.2e}  {s['extra']}{mark}")
+    ratio = ours / chosen["err"] if chosen["err"] > 0 else np.inf
+    if ratio > MATCH_FACTOR:
+        print(f"  note: the reference is MORE accurate than FMU (a) (err {ours:.2e}, {ratio:.0f}x larger); "
+              f"no scipy tolerance is as coarse as ours")
+    elif ratio < 1 / MATCH_FACTOR:
+        print(f"  note: FMU (a) (err {ours:.2e}) is {1 / ratio:.0f}x more accurate than the best scipy run")
 
 
 def main(argv=None) -> int:
@@ -283,7 +298,7 @@ def main(argv=None) -> int:
     ref = pick_matched(sweep, err_a)
     ts, (imp_s, _) = best_of(lambda: ball_scipy(ref["rtol"], 1e-2 * ref["rtol"], samples=OUTPUT_STEP), args.repeat)
     err_s = np.max(np.abs(imp_s[:N_BALL_CHECK] - t_ref))
-    print_sweep("BouncingBall", sweep, ref, f"err = max |t_k - closed form|, k = 1..{N_BALL_CHECK}")
+    print_sweep("BouncingBall", sweep, ref, f"err = max |t_k - closed form|, k = 1..{N_BALL_CHECK}", err_a)
     print(f"  FMU (a): {len(ra['impacts'])} impacts, contact closed at t_inf{ra['t_rest'] - t_inf:+.1e} s, "
           f"{ra['steps']} doSteps ({ra['rollbacks']} rollbacks); at 10 s h, v, in_contact = {ra['final']}")
     print(f"  FMU (b): impacts = {rb['n']}, last event (kind {rb['kind']}) at t_inf{rb['t_event'] - t_inf:+.1e} s; "
@@ -335,7 +350,7 @@ def main(argv=None) -> int:
     print(f"\nCircleBilliard: exact impact times t_k = t_1 + (k-1) T, t_1 = {float(exact[0]):.15f} s, "
           f"T = {T:.15f} s, t_{N_IMPACTS} = {float(exact[-1]):.12f} s;")
     print(f"  numpy reflection-by-reflection (float64) deviates from it by max {np.max(np.abs(refl - exact64)):.1e} s")
-    print_sweep("CircleBilliard", sweep, ref, f"err = max |t_k - exact|, k = 1..{N_IMPACTS}")
+    print_sweep("CircleBilliard", sweep, ref, f"err = max |t_k - exact|, k = 1..{N_IMPACTS}", err_a)
     print(f"  FMU (a): {len(ra['impacts'])} impacts, energy drift {ra['energy'] - E0_BILLIARD:+.1e} J, "
           f"{ra['steps']} doSteps ({ra['rollbacks']} rollbacks), stop = {stop:.3f} s")
     print(f"  FMU (b): impacts = {rb['n']}, last impact at t_{N_IMPACTS}{rb['t_event'] - exact64[-1]:+.1e} s, "

@@ -493,13 +493,11 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
         if (order[i] < 1 || order[i] > MAX_INPUT_ORDER)
             return fail(in, fn, "derivative order %d of '%s' is not supported (1 to %d)", order[i], v->name, MAX_INPUT_ORDER);
         if (!isfinite(value[i])) return fail(in, fn, "derivative of '%s' = %g must be a finite number", v->name, value[i]);
-        /* the polynomial is anchored at the current communication point */
+        /* a new polynomial starts at the current communication point, from the input's value there */
         if (in->s.t_input[slot] != in->s.time) {
-            double u;
-            double uu[ALLOC(NU)];
-            frame_inputs_at(&in->s, in->s.time, uu);
-            u = uu[slot];
-            in->s.r[v->index] = u;
+            double u[ALLOC(NU)];
+            frame_inputs_at(&in->s, in->s.time, u);
+            in->s.r[v->index] = u[slot];
             for (int k = 0; k < MAX_INPUT_ORDER; k++) in->s.du[slot][k] = 0.0;
             in->s.t_input[slot] = in->s.time;
         }
