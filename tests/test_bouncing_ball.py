@@ -80,7 +80,7 @@ def test_upward_force_lifts_off_at_the_right_instant(ball):
 def test_elastic_ball_conserves_energy_over_200_impacts(ball):
     period = 2 * np.sqrt(2 / G)
     ball.initialize(parameters={"e": 1.0})
-    r = simulate_plant(ball, 200.5 * period, 0.05)
+    r = simulate_plant(ball, 200.25 * period, 0.05)
     assert r["impacts"][-1] == 200
     e0 = r["energy"][0]
     assert np.max(np.abs(r["energy"] - e0)) / e0 < 1e-12

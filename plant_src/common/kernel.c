@@ -177,22 +177,22 @@ static void record_event(FmuState *s, int kind, double t) {
     }
 }
 
-/* Moves (q, v) onto the closed contacts: f_C(q) = 0 and W_C v = 0, in the kinetic metric. */
+/* Moves (q, v) onto the closed contacts: f_C(q) = 0 by Gauss-Newton in the kinetic metric, then
+ * W_C v = 0. Returns 0 if the closed contacts are dependent. */
 static int project(FmuState *s, double t) {
     MechState *m = &s->model;
-    int any = 0;
-    for (int j = 0; j < NC; j++) any |= m->closed[j];
-    if (!any) return 1;
-    int none[NC];
-    memset(none, 0, sizeof none);
+    int C[NC], nc = 0, none[NC];
+    for (int j = 0; j < NC; j++) {
+        none[j] = 0;
+        if (m->closed[j]) C[nc++] = j;
+    }
+    if (nc == 0) return 1;
     Eval ev;
     for (int pass = 0; pass < 4; pass++) {
-        /* pass 0..2 correct positions (Gauss-Newton), pass 3 velocities */
+        /* passes 0..2 correct positions, pass 3 velocities */
         evaluate(s, t, m->q, m->v, none, &ev);
         if (!ev.ok) return 0;
-        int C[NC], nc = 0;
         double D[NC * NC] = {0}, r[NC] = {0}, worst = 0.0;
-        for (int j = 0; j < NC; j++) if (m->closed[j]) C[nc++] = j;
         delassus(&ev, C, nc, D);
         for (int i = 0; i < nc; i++) {
             r[i] = pass < 3 ? ev.f[C[i]] : dot(NQ, &ev.W[C[i] * NQ], m->v);
@@ -401,8 +401,9 @@ static double locate(const FmuState *s, const Step *st, const Monitor *mo, doubl
         b += fabs(d) > tol ? d : (m > 0 ? tol : -tol);
         fb = monitor_value(s, st, mo, b, &raw);
     }
-    /* the event is the point where the function has crossed: take the side past the zero */
-    return (fb <= 0.0) ? b : c;
+    /* the best estimate for a gap (taking the far side would bias every impact outward and
+     * lengthen every flight); a multiplier must have crossed for the contact LCP to open it */
+    return (mo->kind == 0 || fb <= 0.0) ? b : c;
 }
 
 /* Earliest event inside an accepted step, or a time > t1 if none. */
