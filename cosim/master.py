@@ -1,34 +1,53 @@
-"""Event-located stepping of a plant FMU.
+"""The master: event-located co-simulation of FMUs and Python blocks.
 
-Our plant FMUs report, after every ``doStep``, how many events happened inside it
-(``step_events``) and when the first one was (``t_step_event``). Event location then costs one
-rollback: save the FMU state, step, and if an event lies strictly inside the step, restore the
-state and step again exactly to it. The FMU processes an event that falls on the end of a step
-within that step, so the sample recorded there is the post-event state (the pre-impact
-velocities are the ``*_pre`` outputs) and every impact becomes a communication point.
+One loop for every run. At each communication point t the master sets every component's inputs
+from the outputs they are connected to, in the order of the feedthrough graph (a component whose
+outputs depend directly on an input is evaluated after the producer of that input), forwarding
+output derivatives to consumers that interpolate their inputs. Then it steps every component to
+the next point: the next grid point, or the earliest time event a component announces.
 
-This is the single-plant loop; coupling with controllers builds on it (issue: the master).
+Event location: the master saves every component's state before the step. After it, each
+component says whether an event happened strictly inside the step and when (our plant FMUs
+export it; a foreign FMU's declared indicator outputs are bracketed by bisection with rollback).
+If one did, the master restores every component and steps all of them exactly to the earliest
+event. Our plant FMUs process an event that falls on the end of a step within that step, so at
+the event point the plant is in its post-event state; the master records a sample before the
+blocks react (with the pre-impact velocities ``*_pre`` in place of the velocities) and one after,
+then lets the blocks see the event. An event within ``coincidence_tol`` of the end of the step (a
+time event, say) is the same event point: the controller sees both at once.
 """
 from __future__ import annotations
 
+import math
+import time as _time
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from .fmu import FMU
 
-EVENT_KINDS = {1: "impact", 2: "contact closed", 3: "detachment"}
+class ConfigError(ValueError):
+    """Components that cannot be run together; the message names the scenario key."""
+
+
+@dataclass
+class Connection:
+    source: str            # "component.output"
+    target: str            # "component.input"
+    key: str = "connection"
 
 
 @dataclass
 class Result:
-    """Samples at every communication point, including every event point."""
+    """Samples at every communication point and on both sides of every event point."""
     names: list[str]
     time: np.ndarray
     values: np.ndarray                    # (samples, len(names))
-    events: list[tuple[float, str]] = field(default_factory=list)
+    events: list[tuple] = field(default_factory=list)
+    side: np.ndarray | None = None        # per sample: 0 grid/point, -1 before an event, +1 after
     steps: int = 0
     rollbacks: int = 0
+    bracket_steps: int = 0
+    wall_time: float = 0.0
 
     def __getitem__(self, name: str) -> np.ndarray:
         try:
@@ -36,59 +55,256 @@ class Result:
         except ValueError:
             raise KeyError(f"'{name}' was not recorded (recorded: {', '.join(self.names)})") from None
 
-    def impact_times(self) -> np.ndarray:
-        """Times at which the impact counter increased (one per located impact)."""
-        n = self["impacts"]
+    def impact_times(self, prefix: str = "") -> np.ndarray:
+        """Times at which the impact counter ``<prefix>impacts`` increased."""
+        n = self[f"{prefix}impacts"]
         return self.time[1:][np.diff(n) > 0]
 
+    def after_events(self) -> "Result":
+        """The samples with pre-event samples removed (one value per time point)."""
+        keep = self.side != -1 if self.side is not None else slice(None)
+        return Result(self.names, self.time[keep], self.values[keep], self.events, None, self.steps,
+                      self.rollbacks, self.bracket_steps, self.wall_time)
 
-def simulate_plant(fmu: FMU, stop: float, step: float, outputs: list[str] | None = None,
-                   locate_events: bool = True, max_steps: int = 10_000_000) -> Result:
-    """Steps an initialized plant FMU from its current time to ``stop`` with communication step
-    ``step``; with ``locate_events`` every event inside a step becomes a communication point."""
-    if not step > 0:
-        raise ValueError(f"step = {step} must be > 0")
-    names = list(outputs or [n for n in fmu.names("output")])
-    for extra in ("impacts", "step_events", "t_step_event", "t_event", "event_kind"):
+
+def _split(ref: str, key: str) -> tuple[str, str]:
+    comp, dot, var = ref.partition(".")
+    if not dot or not comp or not var:
+        raise ConfigError(f"{key}: '{ref}' must be 'component.variable'")
+    return comp, var
+
+
+class Master:
+    def __init__(self, components: dict, connections: list[Connection], step: float, record: list[str] | None = None,
+                 locate_events: bool = True, locate: set[str] | None = None, time_events: bool = True,
+                 min_event_interval: float = 0.0, coincidence_tol: float = 1e-9, forward_derivatives: bool = True,
+                 record_pre_events: bool = True):
+        if not (isinstance(step, (int, float)) and step > 0 and math.isfinite(step)):
+            raise ConfigError(f"step = {step!r}: the communication step must be a positive number of seconds")
+        self.components = components
+        self.step_size = float(step)
+        self.locate_events = locate_events
+        self.locate = set(components) if locate is None else set(locate)
+        self.time_events = time_events
+        self.min_event_interval = min_event_interval
+        self.coincidence_tol = coincidence_tol
+        self.forward_derivatives = forward_derivatives
+        self.record_pre_events = record_pre_events
+        self.incoming = {name: [] for name in components}
+        self._check(connections)
+        self.order = self._evaluation_order(connections)
+        self.record = record or [f"{c}.{o}" for c, comp in components.items() for o in comp.outputs]
+        self._recorders = self._make_recorders(self.record)
+        self._feeds = self._make_feeds()
+
+    # ------------------------------------------------------------ checks
+    def _component(self, name: str, key: str):
+        if name not in self.components:
+            raise ConfigError(f"{key}: no component '{name}' (components: {', '.join(self.components)})")
+        return self.components[name]
+
+    def _check(self, connections: list[Connection]) -> None:
+        seen = {}
+        for c in connections:
+            sc, sv = _split(c.source, c.key)
+            tc, tv = _split(c.target, c.key)
+            src, dst = self._component(sc, c.key), self._component(tc, c.key)
+            if sv not in src.outputs:
+                what = "an input" if sv in src.inputs else "no output"
+                raise ConfigError(f"{c.key}: '{c.source}' is {what} of '{sc}' (outputs: {', '.join(src.outputs)})")
+            if tv not in dst.inputs:
+                what = "an output" if tv in dst.outputs else "no input"
+                raise ConfigError(f"{c.key}: '{c.target}' is {what} of '{tc}' (inputs: {', '.join(dst.inputs)})")
+            if c.target in seen:
+                raise ConfigError(f"{c.key}: input '{c.target}' is already connected by {seen[c.target]}")
+            su, tu = src.outputs[sv].unit, dst.inputs[tv].unit
+            if su and tu and su != tu:
+                raise ConfigError(f"{c.key}: '{c.source}' is in {su} but '{c.target}' is in {tu}")
+            seen[c.target] = c.key
+            self.incoming[tc].append((sc, sv, tv))
+        for name, comp in self.components.items():
+            for port in comp.inputs.values():
+                if f"{name}.{port.name}" not in seen and port.start is None:
+                    raise ConfigError(f"input '{name}.{port.name}' is not connected and has no start value: "
+                                      f"connect it in [[connections]] or give it a value")
+
+    def _evaluation_order(self, connections: list[Connection]) -> list[str]:
+        """Topological order of the feedthrough graph: A before B if an output of A reaches an input
+        of B on which some output of B depends directly. A cycle is an algebraic loop."""
+        after = {n: set() for n in self.components}
+        through = {}
+        for c in connections:
+            sc, _ = _split(c.source, c.key)
+            tc, tv = _split(c.target, c.key)
+            dst = self.components[tc]
+            if any(tv in dst.feedthrough(o) for o in dst.outputs):
+                after[tc].add(sc)
+                through.setdefault((sc, tc), []).append(c.key)
+        order, state = [], {}
+
+        def visit(n, path):
+            if state.get(n) == 1:
+                loop = path[path.index(n):] + [n]
+                keys = [k for a, b in zip(loop, loop[1:]) for k in through.get((b, a), [])]
+                raise ConfigError(f"algebraic loop through {' -> '.join(reversed(loop))} "
+                                  f"({', '.join(keys)}): break it with a component without direct feedthrough")
+            if state.get(n) == 2:
+                return
+            state[n] = 1
+            for m in sorted(after[n]):
+                visit(m, path + [n])
+            state[n] = 2
+            order.append(n)
+
+        for n in self.components:
+            visit(n, [])
+        return order
+
+    def _make_recorders(self, refs: list[str]):
+        groups = {}
+        for i, ref in enumerate(refs):
+            comp, var = _split(ref, "record")
+            c = self._component(comp, "record")
+            if var not in c.outputs and var not in c.inputs:
+                raise ConfigError(f"record: '{ref}' is not a variable of '{comp}' "
+                                  f"(outputs: {', '.join(c.outputs)}; inputs: {', '.join(c.inputs)})")
+            groups.setdefault(comp, ([], []))
+            groups[comp][0].append(var)
+            groups[comp][1].append(i)
+        recorders = []
+        for comp, (vars_, pos) in groups.items():
+            c = self.components[comp]
+            outs = [v for v in vars_ if v in c.outputs]
+            pre = [(v + "_pre") if (v + "_pre") in c.outputs else v for v in outs]
+            recorders.append((c, vars_, pos, c.reader(outs) if outs else None, c.reader(pre) if outs else None))
+        return recorders
+
+    def _make_feeds(self):
+        feeds = {}
+        for name in self.order:
+            comp = self.components[name]
+            by_source = {}
+            for sc, sv, tv in self.incoming[name]:
+                by_source.setdefault(sc, ([], []))
+                by_source[sc][0].append(sv)
+                by_source[sc][1].append(tv)
+            feeds[name] = [(self.components[sc], sv, tv, self.components[sc].reader(sv))
+                           for sc, (sv, tv) in by_source.items()]
+        return feeds
+
+    # ------------------------------------------------------------ the loop
+    def exchange(self) -> None:
+        for name in self.order:
+            comp = self.components[name]
+            for src, svars, tvars, read in self._feeds[name]:
+                values = read()
+                derivs = None
+                if self.forward_derivatives and comp.can_interpolate_inputs and src.provides_derivatives:
+                    derivs = [src.output_derivative(v) for v in svars]
+                comp.set_inputs(tvars, values, derivs)
+
+    def _row(self, pre: bool = False) -> list[float]:
+        row = [0.0] * len(self.record)
+        for c, vars_, pos, read, read_pre in self._recorders:
+            values = iter((read_pre if pre else read)()) if read else iter(())
+            for v, p in zip(vars_, pos):
+                row[p] = next(values) if v in c.outputs else c.inputs_value(v)
+        return row
+
+    def run(self, start: float, stop: float, progress=None) -> Result:
+        if not (math.isfinite(start) and math.isfinite(stop) and stop > start):
+            raise ConfigError(f"time: start = {start}, stop = {stop}: stop must be after start")
+        wall0 = _time.perf_counter()
+        comps = list(self.components.values())
+        for c in comps:
+            c.initialize(start, stop)
+        self.exchange()
+        times, rows, sides = [start], [self._row()], [0]
+        events, steps, rollbacks = [], 0, 0
+        last_located = {name: -math.inf for name in self.components}
+        t, n, h = start, 1, self.step_size
+        eps = 1e-12 * max(1.0, abs(start), abs(stop))
+        while t < stop - eps:
+            t_grid = min(start + n * h, stop)
+            if t_grid - t <= eps:
+                n += 1
+                continue
+            t_next, timed = t_grid, []
+            if self.time_events:
+                for c in comps:
+                    te = c.next_time_event(t)
+                    if te < t_next - eps:
+                        t_next, timed = te, [c.name]
+                    elif abs(te - t_next) <= eps:
+                        timed.append(c.name)
+                        t_next = min(t_next, te)
+            locating = self.locate_events and self.locate
+            saved = {c.name: c.get_state() for c in comps} if locating else None
+            before = {c.name: c.indicator_values() for c in comps if c.indicators} if locating else {}
+            for c in comps:
+                c.step(t, t_next - t)
+            steps += 1
+            if locating:
+                t_ev = math.inf
+                for name in self.locate:
+                    c = self.components[name]
+                    te = c.event_inside(t, t_next - t, saved[name], before.get(name, []))
+                    if te is not None and te - last_located[name] >= self.min_event_interval:
+                        t_ev = min(t_ev, te)
+                if t_ev < t_next - self.coincidence_tol:
+                    for c in comps:
+                        c.set_state(saved[c.name])
+                    for c in comps:
+                        c.step(t, t_ev - t)
+                    steps += 1
+                    rollbacks += 1
+                    t_next, timed = t_ev, []
+                for c in comps:
+                    c.free_state(saved[c.name])
+            t = t_next
+            here = [(c.name, kind) for c in comps for kind in c.events_at_end()]
+            for name, _ in here:
+                last_located[name] = t
+            here += [(name, "time") for name in timed]
+            if here:
+                events += [(t, name, kind) for name, kind in here]
+                if self.record_pre_events:
+                    times.append(t)
+                    rows.append(self._row(pre=True))
+                    sides.append(-1)
+                for c in comps:
+                    if hasattr(c, "on_event"):
+                        c.on_event(t, here)
+            self.exchange()
+            times.append(t)
+            rows.append(self._row())
+            sides.append(1 if here else 0)
+            if t >= t_grid - eps:
+                n += 1
+            if progress is not None:
+                progress(t, start, stop)
+        result = Result(list(self.record), np.array(times), np.array(rows, dtype=float), events, np.array(sides),
+                        steps, rollbacks, sum(c.bracket_steps for c in comps), _time.perf_counter() - wall0)
+        return result
+
+
+def simulate_plant(fmu, stop: float, step: float, outputs: list[str] | None = None,
+                   locate_events: bool = True) -> Result:
+    """One initialized plant FMU from its current time to ``stop``, inputs as they are set.
+
+    The plant alone through the master loop: names in the result are the plant's own, events are
+    (time, kind) pairs, and there is one sample per time point (the post-event one)."""
+    from .components import FMUComponent
+
+    comp = FMUComponent("plant", fmu)
+    names = list(outputs or comp.outputs)
+    for extra in ("impacts", "t_event"):
         if extra not in names:
             names.append(extra)
-    vars_ = [fmu.variable(n) for n in names]
-    i_events, i_first = names.index("step_events"), names.index("t_step_event")
-    i_tevent, i_kind = names.index("t_event"), names.index("event_kind")
-
-    def sample():
-        return [fmu.get(v.name) for v in vars_]
-
-    t0 = fmu.time
-    times, rows = [t0], [sample()]
-    result = Result(names=names, time=np.empty(0), values=np.empty((0, len(names))))
-    n_grid = 1
-    t = t0
-    while t < stop - 1e-13 * max(1.0, abs(stop)) and result.steps < max_steps:
-        t_next = min(t0 + n_grid * step, stop)
-        if t_next - t <= 1e-13 * max(1.0, abs(t)):
-            n_grid += 1
-            continue
-        saved = fmu.get_state() if locate_events else None
-        fmu.step(t, t_next - t)
-        result.steps += 1
-        row = sample()
-        if locate_events and row[i_events] > 0 and row[i_first] < t_next:
-            fmu.set_state(saved)
-            fmu.step(t, row[i_first] - t)
-            result.steps += 1
-            result.rollbacks += 1
-            row = sample()
-            t_next = fmu.time
-        if saved is not None:
-            fmu.free_state(saved)
-        if row[i_events] > 0:
-            result.events.append((row[i_tevent], EVENT_KINDS.get(int(row[i_kind]), "?")))
-        t = t_next
-        if t >= t0 + n_grid * step - 1e-13 * max(1.0, abs(t)):
-            n_grid += 1
-        times.append(t)
-        rows.append(row)
-    result.time = np.array(times)
-    result.values = np.array(rows, dtype=float)
+    master = Master({"plant": comp}, [], step, record=[f"plant.{n}" for n in names],
+                    locate_events=locate_events, record_pre_events=False)
+    comp.initialize = lambda start, stop: None      # keep the state the caller set up
+    result = master.run(fmu.time, stop)
+    result.names = names
+    result.events = [(t, kind) for t, _, kind in result.events]
     return result

@@ -12,6 +12,11 @@ A spec names, for a plant:
   ``closed``, ``impulse``, ``gap``;
 - ``[[parameters]]``, ``[[inputs]]``, ``[[outputs]]`` with ``name``, ``start``, ``unit``,
   ``min``/``max``/``positive`` and ``description``.
+
+A controller (``kind = "controller"``, a folder of ``controllers/``) has no coordinates or
+contacts; its outputs say whether they depend directly on the inputs (``feedthrough``), and it
+gets the output ``next_event_time``, the time of its next time event (+inf if none), which the
+master turns into a communication point.
 """
 from __future__ import annotations
 
@@ -91,7 +96,7 @@ def _check_keys(table: dict, allowed: set[str], where: str, path: Path):
 
 
 NUMBER = (int, float)
-VAR_KEYS = {"name", "start", "unit", "min", "max", "positive", "description", "variability"}
+VAR_KEYS = {"name", "start", "unit", "min", "max", "positive", "description", "variability", "feedthrough"}
 
 
 def _user_variable(entry: dict, causality: str, where: str, path: Path) -> Variable:
@@ -108,7 +113,7 @@ def _user_variable(entry: dict, causality: str, where: str, path: Path) -> Varia
     return Variable(name=name, type="Real", causality=causality, variability=variability,
                     description=entry.get("description", ""), unit=entry.get("unit"), start=start,
                     min=entry.get("min"), max=entry.get("max"), positive=bool(entry.get("positive", False)),
-                    feedthrough=False)
+                    feedthrough=bool(entry.get("feedthrough", False)))
 
 
 def load_spec(path: str | Path) -> Spec:
@@ -126,19 +131,31 @@ def load_spec(path: str | Path) -> Spec:
     if not _NAME.match(model_name):
         raise SpecError(f"{path}: model_name = {model_name!r} must be a C identifier")
     kind = data.get("kind", "plant")
-    if kind != "plant":
-        raise SpecError(f"{path}: kind = {kind!r} (valid: 'plant')")
+    if kind not in ("plant", "controller"):
+        raise SpecError(f"{path}: kind = {kind!r} (valid: 'plant', 'controller')")
     experiment = data.get("experiment", {})
     _check_keys(experiment, {"start", "stop", "step"}, "experiment", path)
     coords = data.get("coordinates", [])
     contacts = data.get("contacts", [])
-    if not coords:
+    if kind == "plant" and not coords:
         raise SpecError(f"{path}: a plant needs at least one [[coordinates]] entry")
-    if not contacts:
+    if kind == "plant" and not contacts:
         raise SpecError(f"{path}: a plant needs at least one [[contacts]] entry")
+    if kind == "controller" and (coords or contacts):
+        raise SpecError(f"{path}: a controller has no [[coordinates]] or [[contacts]] (they belong to plants)")
     spec = Spec(path=path, model_name=model_name, description=data.get("description", ""), kind=kind,
                 experiment=experiment, coordinates=coords, contacts=contacts)
     variables: list[Variable] = []
+    if kind == "controller":
+        for i, p in enumerate(data.get("parameters", [])):
+            variables.append(_user_variable(p, "parameter", f"parameters[{i}]", path))
+        for i, u in enumerate(data.get("inputs", [])):
+            variables.append(_user_variable(u, "input", f"inputs[{i}]", path))
+        for i, o in enumerate(data.get("outputs", [])):
+            variables.append(_user_variable(o, "output", f"outputs[{i}]", path))
+        variables.append(Variable(name="next_event_time", type="Real", causality="output", variability="discrete",
+                                  unit="s", description="time of the controller's next time event (+inf if none)"))
+        return _number(spec, variables, path)
 
     for i, p in enumerate(data.get("parameters", [])):
         variables.append(_user_variable(p, "parameter", f"parameters[{i}]", path))
@@ -192,7 +209,11 @@ def load_spec(path: str | Path) -> Spec:
     out("step_events", "number of events inside the last doStep", type="Integer", variability="discrete")
     for i, o in enumerate(data.get("outputs", [])):
         variables.append(_user_variable(o, "output", f"outputs[{i}]", path))
+    return _number(spec, variables, path)
 
+
+def _number(spec: Spec, variables: list[Variable], path: Path) -> Spec:
+    """Checks names and gives each variable its value reference and its index in the C arrays."""
     seen = {}
     for v in variables:
         if not _NAME.match(v.name):

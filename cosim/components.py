@@ -1,0 +1,277 @@
+"""Components behind one interface for the master: an FMU (:class:`FMUComponent`) or a Python
+block (:class:`BlockComponent`).
+
+Each component has named inputs and outputs, steps from t to t + h with its inputs held (or
+extrapolated by their derivatives), saves and restores its state for rollback, announces its next
+time event, and says whether an event happened inside its last step and when:
+
+- our plant FMUs export it (``step_events``, ``t_step_event``, ``event_kind``);
+- for a foreign FMU the scenario declares indicator outputs; a sign change over a step is
+  bracketed by bisection with rollback to the declared tolerance;
+- a block has no state events of its own; its time events come from ``next_event``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .block import Block
+from .fmu import FMU
+
+EVENT_KINDS = {1: "impact", 2: "contact closed", 3: "detachment"}
+NATIVE_EVENT_OUTPUTS = ("step_events", "t_step_event", "event_kind", "t_event")
+
+
+@dataclass
+class Port:
+    name: str
+    unit: str | None = None
+    start: float | None = None      # value used when an input is not connected
+
+
+class FMUComponent:
+    def __init__(self, name: str, fmu: FMU, parameters: dict | None = None, indicators: dict | None = None,
+                 indicator_tol: float = 1e-10):
+        self.name, self.fmu = name, fmu
+        self.parameters = dict(parameters or {})
+        md = fmu.md
+        self.inputs = {v.name: Port(v.name, getattr(v, "unit", None), _float(v.start))
+                       for v in md.modelVariables if v.causality == "input"}
+        self.outputs = {v.name: Port(v.name, getattr(v, "unit", None))
+                        for v in md.modelVariables if v.causality == "output"}
+        self.native_events = all(n in self.outputs for n in NATIVE_EVENT_OUTPUTS)
+        self.has_time_events = "next_event_time" in self.outputs
+        self.can_interpolate_inputs = bool(md.coSimulation.canInterpolateInputs)
+        self.provides_derivatives = (md.coSimulation.maxOutputDerivativeOrder or 0) >= 1
+        self.indicators = dict(indicators or {})      # output name -> direction (-1, +1, 0)
+        for name_ in self.indicators:
+            fmu.variable(name_)
+        self.indicator_tol = indicator_tol
+        self._feedthrough = _fmu_feedthrough(md)
+        self._vr = {v.name: v.valueReference for v in md.modelVariables}
+        self._types = {v.name: v.type for v in md.modelVariables}
+        self._readers: dict[tuple, object] = {}
+        self.bracket_steps = 0
+
+    # -- set-up and values
+    def initialize(self, start_time: float, stop_time: float | None = None) -> None:
+        self.fmu.initialize(parameters=self.parameters, start_time=start_time, stop_time=stop_time)
+
+    def feedthrough(self, output: str) -> set[str]:
+        return self._feedthrough.get(output, set(self.inputs))
+
+    def set_inputs(self, names: list[str], values: list[float], derivatives: list | None = None) -> None:
+        """Values (and first derivatives, for an FMU that interpolates its inputs) at this point."""
+        vrs = [self._vr[n] for n in names]
+        self.fmu._call(self.fmu.slave.setReal, vrs, [float(v) for v in values])
+        if derivatives is not None and self.can_interpolate_inputs:
+            pairs = [(vr, d) for vr, d in zip(vrs, derivatives) if d is not None]
+            if pairs:
+                self.fmu._call(self.fmu.slave.setRealInputDerivatives, [p[0] for p in pairs], [1] * len(pairs),
+                               [p[1] for p in pairs])
+
+    def inputs_value(self, name: str) -> float:
+        return self.get(name)
+
+    def reader(self, names: list[str]):
+        """A function returning the values of `names`, one FMI call per variable type."""
+        key = tuple(names)
+        if key not in self._readers:
+            groups = {}
+            for i, n in enumerate(names):
+                groups.setdefault(self._types[n], ([], []))
+                groups[self._types[n]][0].append(self._vr[n])
+                groups[self._types[n]][1].append(i)
+            slave = self.fmu.slave
+            calls = [({"Real": slave.getReal, "Integer": slave.getInteger, "Boolean": slave.getBoolean}[t], vrs, pos)
+                     for t, (vrs, pos) in groups.items()]
+
+            def read():
+                out = [0.0] * len(names)
+                for get, vrs, pos in calls:
+                    for p, v in zip(pos, get(vrs)):
+                        out[p] = v
+                return out
+            self._readers[key] = read
+        return self._readers[key]
+
+    def get(self, name: str) -> float:
+        return self.reader([name])()[0]
+
+    def output_derivative(self, name: str) -> float | None:
+        if not self.provides_derivatives or self._types[name] != "Real":
+            return None
+        return self.fmu.slave.getRealOutputDerivatives([self._vr[name]], [1])[0]
+
+    # -- stepping
+    def step(self, t: float, h: float) -> None:
+        self.fmu.step(t, h)
+
+    def get_state(self):
+        return self.fmu.get_state()
+
+    def set_state(self, state) -> None:
+        self.fmu.set_state(state)
+
+    def free_state(self, state) -> None:
+        self.fmu.free_state(state)
+
+    def next_time_event(self, t: float) -> float:
+        if not self.has_time_events:
+            return math.inf
+        te = self.get("next_event_time")
+        return te if te > t else math.inf
+
+    def indicator_values(self) -> list[float]:
+        return self.reader(list(self.indicators))() if self.indicators else []
+
+    def event_inside(self, t: float, h: float, saved, before: list[float]) -> float | None:
+        """Time of the first event strictly inside (t, t + h) of the step just taken, or None."""
+        if self.native_events:
+            n, t_first = self.reader(["step_events", "t_step_event"])()
+            return t_first if n > 0 and t_first < t + h else None
+        if not self.indicators:
+            return None
+        after = self.indicator_values()
+        crossed = [i for i, d in enumerate(self.indicators.values()) if _crosses(before[i], after[i], d)]
+        if not crossed:
+            return None
+        # bisection on the sign change, with the inputs held as they were over the step
+        lo, hi = t, t + h
+        while hi - lo > self.indicator_tol:
+            mid = 0.5 * (lo + hi)
+            self.set_state(saved)
+            self.step(t, mid - t)
+            self.bracket_steps += 1
+            now = self.indicator_values()
+            if any(_crosses(before[i], now[i], list(self.indicators.values())[i]) for i in crossed):
+                hi = mid
+            else:
+                lo = mid
+        return hi if hi < t + h else None
+
+    def events_at_end(self) -> list[str]:
+        """Kind of the last event our plant FMU processed in the last step, if it was at its end
+        (as after a rollback to it, or when it coincides with the end of the step)."""
+        if not self.native_events:
+            return []
+        n, kind, t_event = self.reader(["step_events", "event_kind", "t_event"])()
+        at_end = abs(t_event - self.fmu.time) <= 1e-12 * max(1.0, abs(t_event))
+        return [EVENT_KINDS.get(int(kind), "event")] if n > 0 and at_end else []
+
+    def close(self) -> None:
+        self.fmu.close()
+
+
+class BlockComponent:
+    def __init__(self, name: str, block: Block):
+        self.name, self.block = name, block
+        units = getattr(block, "units", {})
+        self.inputs = {n: Port(n, units.get(n), s) for n, s in block.inputs.items()}
+        self.outputs = {n: Port(n, units.get(n)) for n in block.outputs}
+        self.native_events = False
+        self.indicators = {}
+        self.can_interpolate_inputs = False
+        self.provides_derivatives = type(block).output_derivative is not Block.output_derivative
+        self.u = {n: (0.0 if s is None else s) for n, s in block.inputs.items()}
+        self.t = 0.0
+        self._out = None
+        self.bracket_steps = 0
+
+    def initialize(self, start_time: float, stop_time: float | None = None) -> None:
+        self.t = start_time
+        self.block.start(start_time)
+        self._out = None
+
+    def feedthrough(self, output: str) -> set[str]:
+        return set(self.inputs) if self.block.feedthrough else set()
+
+    def set_inputs(self, names: list[str], values: list[float], derivatives: list | None = None) -> None:
+        for n, v in zip(names, values):
+            self.u[n] = v
+        self._out = None
+
+    def inputs_value(self, name: str) -> float:
+        return self.u[name]
+
+    def _outputs(self) -> dict:
+        if self._out is None:
+            out = self.block.output(self.t, self.u)
+            missing = [n for n in self.outputs if n not in out]
+            if missing:
+                raise KeyError(f"block '{self.name}' ({type(self.block).__name__}).output returned no {', '.join(missing)}")
+            self._out = out
+        return self._out
+
+    def reader(self, names: list[str]):
+        return lambda: [self._outputs()[n] for n in names]
+
+    def get(self, name: str) -> float:
+        return self._outputs()[name]
+
+    def output_derivative(self, name: str) -> float | None:
+        d = self.block.output_derivative(self.t, self.u)
+        return None if d is None else d.get(name)
+
+    def step(self, t: float, h: float) -> None:
+        self.block.advance(t, h, self.u)
+        self.t = t + h
+        self._out = None
+
+    def get_state(self):
+        return self.block.get_state(), self.t, dict(self.u)
+
+    def set_state(self, state) -> None:
+        self.block.set_state(state[0])
+        self.t, self.u = state[1], dict(state[2])
+        self._out = None
+
+    def free_state(self, state) -> None:
+        pass
+
+    def next_time_event(self, t: float) -> float:
+        te = self.block.next_event(t)
+        return te if te > t else math.inf
+
+    def indicator_values(self) -> list[float]:
+        return []
+
+    def event_inside(self, t, h, saved, before) -> float | None:
+        return None
+
+    def events_at_end(self) -> list[str]:
+        return []
+
+    def on_event(self, t: float, events: list[tuple[str, str]]) -> None:
+        self.block.event(t, events, self.u)
+        self._out = None
+
+    def close(self) -> None:
+        pass
+
+
+def _crosses(before: float, after: float, direction: int) -> bool:
+    """A sign change of an indicator: direction -1 only downward, +1 only upward, 0 either way."""
+    down = before > 0 >= after
+    up = before < 0 <= after
+    return down if direction < 0 else up if direction > 0 else down or up
+
+
+def _float(x):
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        return None
+
+
+def _fmu_feedthrough(md) -> dict[str, set[str]]:
+    """Output -> inputs it depends on directly, from ModelStructure/Outputs (all if unspecified)."""
+    inputs = {v.name for v in md.modelVariables if v.causality == "input"}
+    result = {}
+    for unknown in md.outputs:
+        deps = unknown.dependencies
+        if deps is None:
+            result[unknown.variable.name] = set(inputs)
+        else:
+            result[unknown.variable.name] = {d.name for d in deps if d.causality == "input"}
+    return result
