@@ -13,10 +13,13 @@ time event, and says whether an event happened inside its last step and when:
 from __future__ import annotations
 
 import math
+from ctypes import byref
 from dataclasses import dataclass
 
+from fmpy.fmi2 import fmi2Boolean, fmi2FMUstate, fmi2Integer, fmi2Real, fmi2ValueReference
+
 from .block import Block
-from .fmu import FMU
+from .fmu import FMU, FMUError
 
 EVENT_KINDS = {1: "impact", 2: "contact closed", 3: "detachment"}
 NATIVE_EVENT_OUTPUTS = ("step_events", "t_step_event", "event_kind", "t_event")
@@ -52,6 +55,10 @@ class FMUComponent:
         self._types = {v.name: v.type for v in md.modelVariables}
         self._readers: dict[tuple, object] = {}
         self.bracket_steps = 0
+        self._rollback = fmi2FMUstate()   # one state buffer, overwritten at every step (FMI 2.0 2.1.8)
+        self._events = None
+        if self.native_events:
+            self._read_events = self.reader(["step_events", "t_step_event", "event_kind", "t_event"])
 
     # -- set-up and values
     def initialize(self, start_time: float, stop_time: float | None = None) -> None:
@@ -74,24 +81,26 @@ class FMUComponent:
         return self.get(name)
 
     def reader(self, names: list[str]):
-        """A function returning the values of `names`, one FMI call per variable type."""
+        """A function returning the values of `names`: one FMI call per variable type, into
+        buffers allocated once (this is the master's hot path)."""
         key = tuple(names)
         if key not in self._readers:
-            groups = {}
-            for i, n in enumerate(names):
-                groups.setdefault(self._types[n], ([], []))
-                groups[self._types[n]][0].append(self._vr[n])
-                groups[self._types[n]][1].append(i)
             slave = self.fmu.slave
-            calls = [({"Real": slave.getReal, "Integer": slave.getInteger, "Boolean": slave.getBoolean}[t], vrs, pos)
-                     for t, (vrs, pos) in groups.items()]
+            calls = []
+            for type_, ctype in (("Real", fmi2Real), ("Integer", fmi2Integer), ("Boolean", fmi2Boolean)):
+                pos = [i for i, n in enumerate(names) if self._types[n] == type_]
+                if pos:
+                    vrs = (fmi2ValueReference * len(pos))(*[self._vr[names[i]] for i in pos])
+                    calls.append((getattr(slave.dll, f"fmi2Get{type_}"), vrs, len(pos), (ctype * len(pos))(), pos))
+            fmu, out = self.fmu, [0.0] * len(names)
 
             def read():
-                out = [0.0] * len(names)
-                for get, vrs, pos in calls:
-                    for p, v in zip(pos, get(vrs)):
+                for fn, vrs, n, buf, pos in calls:
+                    if fn(slave.component, vrs, n, buf) > 1:
+                        raise FMUError(f"{fmu.name}: {fn.__name__} failed: {'; '.join(fmu.messages[-3:])}")
+                    for p, v in zip(pos, buf):
                         out[p] = v
-                return out
+                return list(out)
             self._readers[key] = read
         return self._readers[key]
 
@@ -106,15 +115,26 @@ class FMUComponent:
     # -- stepping
     def step(self, t: float, h: float) -> None:
         self.fmu.step(t, h)
+        self._events = None
+
+    def _event_outputs(self):
+        if self._events is None:
+            self._events = self._read_events()
+        return self._events
 
     def get_state(self):
-        return self.fmu.get_state()
+        slave = self.fmu.slave
+        self.fmu._call(slave.fmi2GetFMUstate, slave.component, byref(self._rollback))
+        return self._rollback, self.fmu.time
 
     def set_state(self, state) -> None:
-        self.fmu.set_state(state)
+        slave = self.fmu.slave
+        self.fmu._call(slave.fmi2SetFMUstate, slave.component, state[0])
+        self.fmu.time = state[1]
+        self._events = None
 
     def free_state(self, state) -> None:
-        self.fmu.free_state(state)
+        pass  # the buffer is reused; it is freed with the component
 
     def next_time_event(self, t: float) -> float:
         if not self.has_time_events:
@@ -128,7 +148,7 @@ class FMUComponent:
     def event_inside(self, t: float, h: float, saved, before: list[float]) -> float | None:
         """Time of the first event strictly inside (t, t + h) of the step just taken, or None."""
         if self.native_events:
-            n, t_first = self.reader(["step_events", "t_step_event"])()
+            n, t_first, _, _ = self._event_outputs()
             return t_first if n > 0 and t_first < t + h else None
         if not self.indicators:
             return None
@@ -155,11 +175,13 @@ class FMUComponent:
         (as after a rollback to it, or when it coincides with the end of the step)."""
         if not self.native_events:
             return []
-        n, kind, t_event = self.reader(["step_events", "event_kind", "t_event"])()
+        n, _, kind, t_event = self._event_outputs()
         at_end = abs(t_event - self.fmu.time) <= 1e-12 * max(1.0, abs(t_event))
         return [EVENT_KINDS.get(int(kind), "event")] if n > 0 and at_end else []
 
     def close(self) -> None:
+        if self._rollback and self.fmu.slave is not None:
+            self.fmu.slave.fmi2FreeFMUstate(self.fmu.slave.component, byref(self._rollback))
         self.fmu.close()
 
 

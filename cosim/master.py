@@ -174,9 +174,12 @@ class Master:
         recorders = []
         for comp, (vars_, pos) in groups.items():
             c = self.components[comp]
-            outs = [v for v in vars_ if v in c.outputs]
-            pre = [(v + "_pre") if (v + "_pre") in c.outputs else v for v in outs]
-            recorders.append((c, vars_, pos, c.reader(outs) if outs else None, c.reader(pre) if outs else None))
+            outs = [(v, p) for v, p in zip(vars_, pos) if v in c.outputs]
+            ins = [(p, v) for v, p in zip(vars_, pos) if v not in c.outputs]
+            names = [v for v, _ in outs]
+            pre = [(v + "_pre") if (v + "_pre") in c.outputs else v for v in names]
+            recorders.append((c, names, [p for _, p in outs], c.reader(names) if names else None,
+                              c.reader(pre) if names else None, ins))
         return recorders
 
     def _make_feeds(self):
@@ -205,10 +208,12 @@ class Master:
 
     def _row(self, pre: bool = False) -> list[float]:
         row = [0.0] * len(self.record)
-        for c, vars_, pos, read, read_pre in self._recorders:
-            values = iter((read_pre if pre else read)()) if read else iter(())
-            for v, p in zip(vars_, pos):
-                row[p] = next(values) if v in c.outputs else c.inputs_value(v)
+        for c, outs, pos, read, read_pre, ins in self._recorders:
+            if read:
+                for p, v in zip(pos, (read_pre if pre else read)()):
+                    row[p] = v
+            for p, v in ins:
+                row[p] = c.inputs_value(v)
         return row
 
     def run(self, start: float, stop: float, progress=None) -> Result:
