@@ -170,14 +170,14 @@ class FMUComponent:
                 lo = mid
         return hi if hi < t + h else None
 
-    def events_at_end(self) -> list[str]:
-        """Kind of the last event our plant FMU processed in the last step, if it was at its end
-        (as after a rollback to it, or when it coincides with the end of the step)."""
+    def events_at_end(self, tol: float) -> list[tuple[str, float]]:
+        """(kind, time) of the last event our plant FMU processed in the last step, if it was within
+        `tol` of the step's end (after a rollback to it, or when it coincides with a time event)."""
         if not self.native_events:
             return []
         n, _, kind, t_event = self._event_outputs()
-        at_end = abs(t_event - self.fmu.time) <= 1e-12 * max(1.0, abs(t_event))
-        return [EVENT_KINDS.get(int(kind), "event")] if n > 0 and at_end else []
+        at_end = self.fmu.time - t_event <= tol + 1e-12 * max(1.0, abs(t_event))
+        return [(EVENT_KINDS.get(int(kind), "event"), t_event)] if n > 0 and at_end else []
 
     def close(self) -> None:
         if self._rollback and self.fmu.slave is not None:
@@ -261,7 +261,7 @@ class BlockComponent:
     def event_inside(self, t, h, saved, before) -> float | None:
         return None
 
-    def events_at_end(self) -> list[str]:
+    def events_at_end(self, tol: float) -> list[tuple[str, float]]:
         return []
 
     def on_event(self, t: float, events: list[tuple[str, str]]) -> None:

@@ -130,14 +130,19 @@ class Master:
 
     def _evaluation_order(self, connections: list[Connection]) -> list[str]:
         """Topological order of the feedthrough graph: A before B if an output of A reaches an input
-        of B on which some output of B depends directly. A cycle is an algebraic loop."""
+        of B on which an output of B that feeds another component depends directly. A cycle is an
+        algebraic loop."""
         after = {n: set() for n in self.components}
         through = {}
+        used = {}      # component -> its outputs that feed another component
+        for c in connections:
+            sc, sv = _split(c.source, c.key)
+            used.setdefault(sc, set()).add(sv)
         for c in connections:
             sc, _ = _split(c.source, c.key)
             tc, tv = _split(c.target, c.key)
             dst = self.components[tc]
-            if any(tv in dst.feedthrough(o) for o in dst.outputs):
+            if any(tv in dst.feedthrough(o) for o in used.get(tc, ())):
                 after[tc].add(sc)
                 through.setdefault((sc, tc), []).append(c.key)
         order, state = [], {}
@@ -183,7 +188,11 @@ class Master:
         return recorders
 
     def _make_feeds(self):
-        feeds = {}
+        """Per component, the inputs it takes from each producer. A producer evaluated earlier in
+        the order feeds it at once; one evaluated later (always into an input without direct
+        feedthrough) feeds it in a second pass, once every output at this point is final."""
+        rank = {name: i for i, name in enumerate(self.order)}
+        early, late = [], []
         for name in self.order:
             comp = self.components[name]
             by_source = {}
@@ -191,20 +200,21 @@ class Master:
                 by_source.setdefault(sc, ([], []))
                 by_source[sc][0].append(sv)
                 by_source[sc][1].append(tv)
-            feeds[name] = [(self.components[sc], sv, tv, self.components[sc].reader(sv))
-                           for sc, (sv, tv) in by_source.items()]
-        return feeds
+            for sc, (sv, tv) in by_source.items():
+                src = self.components[sc]
+                feed = (comp, src, sv, tv, src.reader(sv))
+                (early if rank[sc] < rank[name] else late).append(feed)
+        return early + late
 
     # ------------------------------------------------------------ the loop
     def exchange(self) -> None:
-        for name in self.order:
-            comp = self.components[name]
-            for src, svars, tvars, read in self._feeds[name]:
-                values = read()
-                derivs = None
-                if self.forward_derivatives and comp.can_interpolate_inputs and src.provides_derivatives:
-                    derivs = [src.output_derivative(v) for v in svars]
-                comp.set_inputs(tvars, values, derivs)
+        """Inputs of every component from the outputs at the current point."""
+        for comp, src, svars, tvars, read in self._feeds:
+            values = read()
+            derivs = None
+            if self.forward_derivatives and comp.can_interpolate_inputs and src.provides_derivatives:
+                derivs = [src.output_derivative(v) for v in svars]
+            comp.set_inputs(tvars, values, derivs)
 
     def _row(self, pre: bool = False) -> list[float]:
         row = [0.0] * len(self.record)
@@ -267,12 +277,14 @@ class Master:
                 for c in comps:
                     c.free_state(saved[c.name])
             t = t_next
-            here = [(c.name, kind) for c in comps for kind in c.events_at_end()]
-            for name, _ in here:
+            found = [(c.name, kind, te) for c in comps for kind, te in c.events_at_end(self.coincidence_tol)]
+            found += [(name, "time", t) for name in timed]
+            here = [(name, kind) for name, kind, _ in found]
+            for name, _, _ in found:
                 last_located[name] = t
-            here += [(name, "time") for name in timed]
             if here:
-                events += [(t, name, kind) for name, kind in here]
+                # logged at their own time: an impact coinciding with a time event may precede it a little
+                events += [(te, name, kind) for name, kind, te in found]
                 if self.record_pre_events:
                     times.append(t)
                     rows.append(self._row(pre=True))

@@ -1,0 +1,361 @@
+"""Scenario files (TOML): components, connections, times, event policy, records, plots, checks.
+
+A scenario reproduces one system of a paper and says which (``[scenario]`` paper, equations,
+figure). Layout::
+
+    [scenario]      title, paper, equations, figure, description
+    [time]          start, stop, step                       (seconds)
+    [events]        locate, time_events, coincidence, min_interval, indicators
+    [components.NAME]   fmu = "ModelName" | block = "path/file.py:Class", parameters = {...}
+    connections = ["plant.x -> controller.x", ...]
+    [record]        signals = ["component.variable", ...]
+    [[plots]]       file, title, x ("time" or a signal), y = [signals], styles, labels
+    [[checks]]      name, kind (bound | impact_times | events | conservation | reference), ...
+    [variants.NAME] tables that replace or extend the above: `cosim run --variant NAME`
+
+Every error names the file, the key and what would be valid.
+"""
+from __future__ import annotations
+
+import copy
+import importlib.util
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .block import Block
+from .build import ROOT
+from .components import BlockComponent, FMUComponent
+from .fmu import FMU
+from .master import Connection, ConfigError, Master, Result
+
+FMU_DIR = ROOT / "fmus"
+
+TOP_KEYS = {"scenario", "time", "events", "components", "connections", "record", "plots", "checks", "variants"}
+SCENARIO_KEYS = {"title", "paper", "equations", "figure", "description"}
+TIME_KEYS = {"start", "stop", "step"}
+EVENT_KEYS = {"locate", "time_events", "coincidence", "min_interval", "indicators", "forward_derivatives"}
+COMPONENT_KEYS = {"fmu", "block", "parameters"}
+PLOT_KEYS = {"file", "title", "x", "y", "styles", "labels", "xlabel", "ylabel", "equal"}
+CHECK_KEYS = {
+    "bound": {"signal", "after", "before", "min", "max", "abs"},
+    "impact_times": {"component", "from_impact", "rule", "tol", "count", "min_count", "times"},
+    "events": {"component", "event", "min", "max", "after", "before"},
+    "conservation": {"signal", "after", "before", "rtol"},
+    "reference": {"file", "signals", "tol", "time_tol", "after", "before"},
+}
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot run; the message names the file, the key and the fix."""
+
+
+def _keys(table, allowed, where, path):
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{path}: [{where}] must be a table")
+    for k in table:
+        if k not in allowed:
+            raise ScenarioError(f"{path}: unknown key '{where}.{k}' (valid keys: {', '.join(sorted(allowed))})")
+
+
+def _typed(table, key, types, where, path, default=None, required=False):
+    if key not in table:
+        if required:
+            raise ScenarioError(f"{path}: '{where}.{key}' is required")
+        return default
+    value = table[key]
+    if isinstance(value, bool) and bool not in types or not isinstance(value, types):
+        names = " or ".join(t.__name__ for t in types)
+        raise ScenarioError(f"{path}: '{where}.{key}' = {value!r} must be of type {names}")
+    return value
+
+
+NUMBER = (int, float)
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = copy.deepcopy(base)
+    for k, v in over.items():
+        if k == "components":
+            out.setdefault("components", {}).update(copy.deepcopy(v))   # a component is replaced whole
+        elif isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+@dataclass
+class CheckResult:
+    name: str
+    passed: bool
+    detail: str
+
+    def __str__(self):
+        return f"{'PASS' if self.passed else 'FAIL'}  {self.name}: {self.detail}"
+
+
+class Scenario:
+    def __init__(self, path: str | Path, variant: str | None = None, overrides: dict | None = None,
+                 locate_events: bool | None = None):
+        self.path = Path(path)
+        try:
+            data = tomllib.loads(self.path.read_text())
+        except FileNotFoundError:
+            raise ScenarioError(f"{self.path}: no such scenario file") from None
+        except tomllib.TOMLDecodeError as err:
+            raise ScenarioError(f"{self.path}: not valid TOML: {err}") from None
+        _keys(data, TOP_KEYS, "", self.path)
+        variants = data.pop("variants", {})
+        if variant is not None:
+            if variant not in variants:
+                raise ScenarioError(f"{self.path}: no variant '{variant}' (variants: {', '.join(variants) or 'none'})")
+            data = _merge(data, variants[variant])
+            _keys(data, TOP_KEYS - {"variants"}, "", self.path)
+        self.variants = list(variants)
+        self.variant = variant
+        self.data = data
+        p = self.path
+        self.info = data.get("scenario", {})
+        _keys(self.info, SCENARIO_KEYS, "scenario", p)
+        for key in ("title", "paper"):
+            _typed(self.info, key, (str,), "scenario", p, required=True)
+        t = data.get("time", {})
+        _keys(t, TIME_KEYS, "time", p)
+        self.start = float(_typed(t, "start", NUMBER, "time", p, 0.0))
+        self.stop = float(_typed(t, "stop", NUMBER, "time", p, required=True))
+        self.step = float(_typed(t, "step", NUMBER, "time", p, required=True))
+        if not self.stop > self.start:
+            raise ScenarioError(f"{p}: time.stop = {self.stop} must be after time.start = {self.start}")
+        if not self.step > 0:
+            raise ScenarioError(f"{p}: time.step = {self.step} must be > 0")
+        ev = data.get("events", {})
+        _keys(ev, EVENT_KEYS, "events", p)
+        self.locate_events = bool(_typed(ev, "locate", (bool,), "events", p, True))
+        if locate_events is not None:
+            self.locate_events = locate_events
+        self.time_events = bool(_typed(ev, "time_events", (bool,), "events", p, True))
+        self.coincidence = float(_typed(ev, "coincidence", NUMBER, "events", p, 1e-9))
+        self.min_interval = float(_typed(ev, "min_interval", NUMBER, "events", p, 0.0))
+        self.forward_derivatives = bool(_typed(ev, "forward_derivatives", (bool,), "events", p, True))
+        self.indicators = _typed(ev, "indicators", (dict,), "events", p, {})
+        comps = data.get("components")
+        if not isinstance(comps, dict) or not comps:
+            raise ScenarioError(f"{p}: [components.NAME] tables are required (e.g. [components.plant] fmu = \"BouncingBall\")")
+        self.component_specs = {}
+        for name, spec in comps.items():
+            where = f"components.{name}"
+            _keys(spec, COMPONENT_KEYS, where, p)
+            if ("fmu" in spec) == ("block" in spec):
+                raise ScenarioError(f"{p}: '{where}' needs exactly one of 'fmu' (a model name in fmus/ or a path) "
+                                    f"or 'block' ('path/file.py:Class')")
+            params = dict(_typed(spec, "parameters", (dict,), where, p, {}))
+            for key, value in (overrides or {}).get(name, {}).items():
+                params[key] = value
+            self.component_specs[name] = (spec, params)
+        for name in (overrides or {}):
+            if name not in comps:
+                raise ScenarioError(f"{p}: --set {name}.…: no component '{name}' (components: {', '.join(comps)})")
+        conns = data.get("connections", [])
+        if not isinstance(conns, list):
+            raise ScenarioError(f"{p}: 'connections' must be a list of \"a.out -> b.in\" strings")
+        self.connections = []
+        for i, c in enumerate(conns):
+            key = f"connections[{i}]"
+            if not isinstance(c, str) or "->" not in c:
+                raise ScenarioError(f"{p}: {key} = {c!r} must look like \"plant.x -> controller.x\"")
+            src, dst = (s.strip() for s in c.split("->", 1))
+            self.connections.append(Connection(src, dst, key))
+        rec = data.get("record", {})
+        _keys(rec, {"signals"}, "record", p)
+        self.signals = _typed(rec, "signals", (list,), "record", p, None)
+        self.plots = data.get("plots", [])
+        for i, pl in enumerate(self.plots):
+            _keys(pl, PLOT_KEYS, f"plots[{i}]", p)
+            _typed(pl, "file", (str,), f"plots[{i}]", p, required=True)
+            _typed(pl, "y", (list,), f"plots[{i}]", p, required=True)
+        self.checks = data.get("checks", [])
+        for i, ch in enumerate(self.checks):
+            kind = _typed(ch, "kind", (str,), f"checks[{i}]", p, required=True)
+            if kind not in CHECK_KEYS:
+                raise ScenarioError(f"{p}: checks[{i}].kind = {kind!r} (valid: {', '.join(CHECK_KEYS)})")
+            _keys(ch, CHECK_KEYS[kind] | {"name", "kind"}, f"checks[{i}]", p)
+
+    # ------------------------------------------------------------ building and running
+    def _fmu_path(self, name: str, where: str) -> Path:
+        cand = [Path(name), self.path.parent / name, FMU_DIR / f"{name}.fmu"]
+        for c in cand:
+            if c.suffix == ".fmu" and c.exists():
+                return c
+        known = ", ".join(sorted(f.stem for f in FMU_DIR.glob("*.fmu"))) or "none: run `cosim build`"
+        raise ScenarioError(f"{self.path}: {where}.fmu = {name!r}: no such FMU (known: {known})")
+
+    def _block(self, ref: str, where: str, params: dict) -> Block:
+        file, colon, cls = ref.partition(":")
+        path = (ROOT / file) if not Path(file).is_absolute() else Path(file)
+        if not (path.exists() and colon and cls):
+            raise ScenarioError(f"{self.path}: {where}.block = {ref!r} must be 'path/file.py:Class' with the path "
+                                f"relative to the project root ({ROOT})")
+        spec = importlib.util.spec_from_file_location(f"cosim_block_{path.stem}", path)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        if not hasattr(module, cls) or not issubclass(getattr(module, cls), Block):
+            raise ScenarioError(f"{self.path}: {where}.block: {path.name} has no Block subclass '{cls}'")
+        try:
+            return getattr(module, cls)(**params)
+        except (KeyError, ValueError) as err:
+            raise ScenarioError(f"{self.path}: {where}.parameters: {err.args[0]}") from None
+
+    def components(self, pool: dict | None = None) -> dict:
+        """The scenario's components, FMUs taken from `pool` (path -> FMU) when given."""
+        out = {}
+        for name, (spec, params) in self.component_specs.items():
+            where = f"components.{name}"
+            if "fmu" in spec:
+                path = self._fmu_path(spec["fmu"], where)
+                key = (str(path.resolve()), name)
+                fmu = pool.get(key) if pool is not None else None
+                if fmu is None:
+                    fmu = FMU(path, instance_name=name)
+                    if pool is not None:
+                        pool[key] = fmu
+                for pname in params:
+                    v = fmu.variables.get(pname)
+                    if v is None or v.causality not in ("parameter", "input"):
+                        valid = ", ".join(n for n, x in fmu.variables.items() if x.causality in ("parameter", "input"))
+                        raise ScenarioError(f"{self.path}: {where}.parameters.{pname}: {fmu.md.modelName} has no "
+                                            f"parameter or input '{pname}' (valid: {valid})")
+                indicators = self.indicators.get(name, {})
+                out[name] = FMUComponent(name, fmu, params, indicators={k: int(d) for k, d in indicators.items()})
+            else:
+                out[name] = BlockComponent(name, self._block(spec["block"], where, params))
+        return out
+
+    def master(self, pool: dict | None = None) -> Master:
+        comps = self.components(pool)
+        try:
+            return Master(comps, self.connections, self.step, record=self.signals, locate_events=self.locate_events,
+                          time_events=self.time_events, min_event_interval=self.min_interval,
+                          coincidence_tol=self.coincidence, forward_derivatives=self.forward_derivatives)
+        except ConfigError as err:
+            raise ScenarioError(f"{self.path}: {err}") from None
+
+    def run(self, pool: dict | None = None, progress=None) -> Result:
+        master = self.master(pool)
+        try:
+            return master.run(self.start, self.stop, progress=progress)
+        finally:
+            if pool is None:
+                for c in master.components.values():
+                    c.close()
+
+    # ------------------------------------------------------------ checks
+    def evaluate(self, result: Result) -> list[CheckResult]:
+        return [_check(self.path, i, ch, result) for i, ch in enumerate(self.checks)]
+
+
+def _window(ch, result: Result, keep=None):
+    t = result.time
+    mask = np.ones_like(t, dtype=bool) if keep is None else keep.copy()
+    if "after" in ch:
+        mask &= t >= ch["after"]
+    if "before" in ch:
+        mask &= t <= ch["before"]
+    return mask
+
+
+def _signal(path, where, result, name):
+    try:
+        return result[name]
+    except KeyError:
+        raise ScenarioError(f"{path}: {where}: signal '{name}' is not recorded (recorded: {', '.join(result.names)})") from None
+
+
+def _check(path, i, ch, result: Result) -> CheckResult:
+    where = f"checks[{i}]"
+    kind = ch["kind"]
+    name = ch.get("name", f"{kind} #{i}")
+    post = result.side != -1 if result.side is not None else None
+    if kind == "bound":
+        y = _signal(path, where, result, ch["signal"])
+        m = _window(ch, result, post)
+        if not m.any():
+            return CheckResult(name, False, "no sample in the window")
+        y = np.abs(y[m]) if ch.get("abs", False) else y[m]
+        ok, parts = True, []
+        if "max" in ch:
+            ok &= bool(y.max() <= ch["max"])
+            parts.append(f"max {y.max():.3e} (bound {ch['max']:g})")
+        if "min" in ch:
+            ok &= bool(y.min() >= ch["min"])
+            parts.append(f"min {y.min():.3e} (bound {ch['min']:g})")
+        return CheckResult(name, ok, ", ".join(parts) + f" over {m.sum()} samples")
+    if kind == "impact_times":
+        comp = ch.get("component", "plant")
+        times = np.array([t for t, c, k in result.events if c == comp and k == "impact"])
+        k0 = int(ch.get("from_impact", 1)) - 1
+        sel = times[k0:]
+        ok, parts = True, [f"{len(times)} impacts"]
+        if "count" in ch:
+            ok &= len(times) == ch["count"]
+            parts.append(f"expected {ch['count']}")
+        if "min_count" in ch:
+            ok &= len(times) >= ch["min_count"]
+            parts.append(f"at least {ch['min_count']}")
+        tol = float(ch.get("tol", 1e-9))
+        if ch.get("rule") == "integers":
+            dev = np.abs(sel - np.round(sel)).max() if len(sel) else math.inf
+            ok &= bool(dev <= tol)
+            parts.append(f"max distance to an integer from impact {k0 + 1} on: {dev:.3e} (tol {tol:g})")
+        elif "times" in ch:
+            exp = np.asarray(ch["times"], dtype=float)
+            n = min(len(exp), len(times))
+            dev = np.abs(times[:n] - exp[:n]).max() if n else math.inf
+            ok &= n == len(exp) and bool(dev <= tol)
+            parts.append(f"max deviation {dev:.3e} from {len(exp)} given times (tol {tol:g})")
+        return CheckResult(name, bool(ok), ", ".join(parts))
+    if kind == "events":
+        sel = [e for e in result.events if ("component" not in ch or e[1] == ch["component"])
+               and ("event" not in ch or e[2] == ch["event"]) and e[0] >= ch.get("after", -math.inf)
+               and e[0] <= ch.get("before", math.inf)]
+        ok = len(sel) >= ch.get("min", 0) and len(sel) <= ch.get("max", math.inf)
+        return CheckResult(name, ok, f"{len(sel)} events (min {ch.get('min', 0)}, max {ch.get('max', 'none')})")
+    if kind == "conservation":
+        y = _signal(path, where, result, ch["signal"])[_window(ch, result, post)]
+        ref = max(abs(y[0]), 1e-300)
+        drift = np.ptp(y) / ref
+        return CheckResult(name, bool(drift <= ch["rtol"]), f"relative variation {drift:.3e} (rtol {ch['rtol']:g})")
+    if kind == "reference":
+        return _tube(path, where, name, ch, result)
+    raise ScenarioError(f"{path}: {where}.kind = {kind!r}")
+
+
+def _tube(path, where, name, ch, result: Result) -> CheckResult:
+    """Each recorded value must lie within `tol` of the reference's range over [t - time_tol,
+    t + time_tol]: event times may jitter, so a pointwise comparison would be wrong."""
+    file = Path(path).parent / ch["file"]
+    if not file.exists():
+        raise ScenarioError(f"{path}: {where}.file = {ch['file']!r}: no such file next to the scenario")
+    ref = np.genfromtxt(file, delimiter=",", names=True, deletechars="")
+    tr = ref["time"]
+    dt, tol = float(ch.get("time_tol", 1e-6)), float(ch["tol"])
+    mask = _window(ch, result, result.side != -1 if result.side is not None else None)
+    worst, where_worst = 0.0, None
+    for sig in ch["signals"]:
+        if sig not in ref.dtype.names:
+            raise ScenarioError(f"{path}: {where}.signals: '{sig}' is not a column of {file.name}")
+        y, yr = _signal(path, where, result, sig), ref[sig]
+        for t, v in zip(result.time[mask], y[mask]):
+            lo_i, hi_i = np.searchsorted(tr, t - dt), np.searchsorted(tr, t + dt, side="right")
+            cands = list(yr[lo_i:hi_i]) + [np.interp(t - dt, tr, yr), np.interp(t + dt, tr, yr)]
+            excess = max(min(cands) - v, v - max(cands), 0.0)
+            if excess > worst:
+                worst, where_worst = excess, (sig, t)
+    ok = worst <= tol
+    detail = f"largest excursion outside the tube {worst:.3e} (tol {tol:g}, time tolerance {dt:g} s)"
+    if where_worst:
+        detail += f" at {where_worst[0]}, t = {where_worst[1]:.6g}"
+    return CheckResult(name, bool(ok), detail)
