@@ -170,14 +170,18 @@ class FMUComponent:
                 lo = mid
         return hi if hi < t + h else None
 
-    def events_at_end(self, tol: float) -> list[tuple[str, float]]:
-        """(kind, time) of the last event our plant FMU processed in the last step, if it was within
-        `tol` of the step's end (after a rollback to it, or when it coincides with a time event)."""
+    def step_events(self, tol: float) -> list[tuple[str, float, bool]]:
+        """(kind, time, at the end) of the last event our plant FMU processed in the last step.
+        At the end means within `tol` of it: after a rollback to the event, or when the event
+        coincides with a time event there; otherwise it happened earlier in the step (at its
+        start after an input change, or an event the policy does not locate)."""
         if not self.native_events:
             return []
         n, _, kind, t_event = self._event_outputs()
+        if n == 0:
+            return []
         at_end = self.fmu.time - t_event <= tol + 1e-12 * max(1.0, abs(t_event))
-        return [(EVENT_KINDS.get(int(kind), "event"), t_event)] if n > 0 and at_end else []
+        return [(EVENT_KINDS.get(int(kind), "event"), t_event, at_end)]
 
     def close(self) -> None:
         if self._rollback and self.fmu.slave is not None:
@@ -261,7 +265,7 @@ class BlockComponent:
     def event_inside(self, t, h, saved, before) -> float | None:
         return None
 
-    def events_at_end(self, tol: float) -> list[tuple[str, float]]:
+    def step_events(self, tol: float) -> list[tuple[str, float, bool]]:
         return []
 
     def on_event(self, t: float, events: list[tuple[str, str]]) -> None:

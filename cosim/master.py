@@ -277,8 +277,9 @@ class Master:
                 for c in comps:
                     c.free_state(saved[c.name])
             t = t_next
-            found = [(c.name, kind, te) for c in comps for kind, te in c.events_at_end(self.coincidence_tol)]
-            found += [(name, "time", t) for name in timed]
+            stepped = [(c.name, kind, te, end) for c in comps for kind, te, end in c.step_events(self.coincidence_tol)]
+            events += [(te, name, kind) for name, kind, te, end in stepped if not end]   # logged only
+            found = [(name, kind, te) for name, kind, te, end in stepped if end] + [(name, "time", t) for name in timed]
             here = [(name, kind) for name, kind, _ in found]
             for name, _, _ in found:
                 last_located[name] = t

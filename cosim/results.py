@@ -42,3 +42,41 @@ def plot(result: Result, path: str | Path, signals: list[str], title: str = "") 
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def plot_spec(result: Result, spec: dict, out_dir: str | Path) -> Path:
+    """A scenario's ``[[plots]]`` entry: ``x = "time"`` and a list ``y`` of signals, or ``x`` and
+    ``y`` lists of equal length for curves in a plane (the xy-plane of a billiard, say), with
+    ``styles``, ``labels``, ``title``, ``equal`` axes and a ``circle`` of given radius."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ys = list(spec["y"])
+    xs = spec.get("x", "time")
+    xs = [xs] * len(ys) if isinstance(xs, str) else list(xs)
+    if len(xs) != len(ys):
+        raise ValueError(f"plot {spec['file']}: x and y must have the same number of signals")
+    styles = spec.get("styles", ["-"] * len(ys))
+    labels = spec.get("labels", ys)
+    fig, ax = plt.subplots(figsize=(7.5, 6.0 if spec.get("equal") else 4.2))
+    for x, y, st, lab in zip(xs, ys, styles, labels):
+        xv = result.time if x == "time" else result[x]
+        ax.plot(xv, result[y], st, lw=1.1, label=lab)
+    ax.set_xlabel(spec.get("xlabel", "time [s]" if xs[0] == "time" else xs[0]))
+    ax.set_ylabel(spec.get("ylabel", ", ".join(dict.fromkeys(ys)) if len(ys) <= 2 else ""))
+    if spec.get("equal"):
+        ax.set_aspect("equal")
+    if spec.get("circle"):
+        a = np.linspace(0, 2 * np.pi, 400)
+        ax.plot(spec["circle"] * np.cos(a), spec["circle"] * np.sin(a), color="0.6", lw=0.8)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    if spec.get("title"):
+        ax.set_title(spec["title"], fontsize=10)
+    fig.tight_layout()
+    path = Path(out_dir) / spec["file"]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -20,6 +20,7 @@ master turns into a communication point.
 """
 from __future__ import annotations
 
+import math
 import re
 import tomllib
 from dataclasses import dataclass, field
@@ -77,6 +78,7 @@ KERNEL_PARAMETERS = [
     ("zeno_gap", 1e-10, "m", "an accumulation of impacts is summed once the next bounce would rise less than this"),
 ]
 
+MAX_CONTACTS = 16   # KMAX of plant_src/common/linalg.h
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 
@@ -106,6 +108,11 @@ def _user_variable(entry: dict, causality: str, where: str, path: Path) -> Varia
         start = None
     else:
         start = float(_need(entry, "start", where, path, NUMBER))
+    for bound in ("min", "max"):
+        if bound in entry and not (isinstance(entry[bound], (int, float)) and math.isfinite(entry[bound])):
+            raise SpecError(f"{path}: {where}.{bound} = {entry[bound]!r} must be a finite number")
+    if start is not None and not math.isfinite(start):
+        raise SpecError(f"{path}: {where}.start = {start!r} must be a finite number")
     variability = entry.get("variability", "fixed" if causality == "parameter" else "continuous")
     valid = {"parameter": ("fixed", "tunable"), "input": ("continuous",), "output": ("continuous", "discrete")}[causality]
     if variability not in valid:
@@ -141,6 +148,9 @@ def load_spec(path: str | Path) -> Spec:
         raise SpecError(f"{path}: a plant needs at least one [[coordinates]] entry")
     if kind == "plant" and not contacts:
         raise SpecError(f"{path}: a plant needs at least one [[contacts]] entry")
+    if len(contacts) > MAX_CONTACTS:
+        raise SpecError(f"{path}: {len(contacts)} contacts: the kernel's LCP solver takes at most {MAX_CONTACTS} "
+                        f"(KMAX in plant_src/common/linalg.h)")
     if kind == "controller" and (coords or contacts):
         raise SpecError(f"{path}: a controller has no [[coordinates]] or [[contacts]] (they belong to plants)")
     spec = Spec(path=path, model_name=model_name, description=data.get("description", ""), kind=kind,

@@ -71,7 +71,8 @@ def test_simultaneous_impact_solves_the_lcp_and_loses_the_right_energy(open_fmu,
     # kinetic energy: T+ - T- = -1/2 (1-e)/(1+e) dv^T M dv
     dv = v_post - v_pre
     dT = 0.5 * v_post @ M @ v_post - 0.5 * v_pre @ M @ v_pre
-    np.testing.assert_allclose(dT, -0.5 * (1 - e) / (1 + e) * dv @ M @ dv, rtol=1e-10, atol=1e-12)
+    T_minus = 0.5 * v_pre @ M @ v_pre
+    np.testing.assert_allclose(dT, -0.5 * (1 - e) / (1 + e) * dv @ M @ dv, rtol=1e-10, atol=1e-12 * T_minus)
 
 
 @pytest.mark.parametrize("seed", range(4))

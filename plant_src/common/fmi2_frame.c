@@ -154,11 +154,31 @@ static int settable(Instance *in, const char *fn, const VarInfo *v) {
     return 0;
 }
 
-static void refresh_outputs(Instance *in) {
-    if (in->state & (S_INIT | S_STEP_COMPLETE | S_STEP_FAILED | S_TERMINATED) && !in->s.outputs_valid) {
-        if (in->state != S_INIT) model_outputs(&in->s);
-        in->s.outputs_valid = 1;
+static int validate(Instance *in, Message *err);
+
+/* Outputs are computed when read. In Initialization Mode they follow from the start values as
+ * they are now, computed on a scratch copy that the exit of Initialization Mode recomputes. */
+static int refresh_outputs(Instance *in, const char *fn) {
+    if (!(in->state & (S_INIT | S_STEP_COMPLETE | S_STEP_FAILED | S_TERMINATED)) || in->s.outputs_valid) return 1;
+    if (in->state == S_INIT) {
+        Message err = {{0}};
+        FmuState *scratch = in->cb.allocateMemory ? in->cb.allocateMemory(1, sizeof *scratch) : calloc(1, sizeof *scratch);
+        if (!scratch) { fail(in, fn, "out of memory"); return 0; }
+        *scratch = in->s;
+        int ok = validate(in, &err) && model_initialize(scratch, &err);
+        if (ok) {
+            model_outputs(scratch);
+            memcpy(in->s.r, scratch->r, sizeof in->s.r);
+            memcpy(in->s.z, scratch->z, sizeof in->s.z);
+            memcpy(in->s.b, scratch->b, sizeof in->s.b);
+        }
+        if (in->cb.freeMemory) in->cb.freeMemory(scratch); else free(scratch);
+        if (!ok) { fail(in, fn, "outputs in Initialization Mode: %s", err.text); return 0; }
+    } else {
+        model_outputs(&in->s);
     }
+    in->s.outputs_valid = 1;
+    return 1;
 }
 
 /* ---------------------------------------------------------------- parameter validation */
@@ -207,6 +227,11 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     (void)fmuResourceLocation;
     (void)visible;
     if (!functions || !functions->logger) return NULL;
+    if (!functions->allocateMemory != !functions->freeMemory) {
+        functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError",
+                          "fmi2Instantiate: allocateMemory and freeMemory must be given together");
+        return NULL;
+    }
     Instance tmp;
     memset(&tmp, 0, sizeof tmp);
     tmp.cb = *functions;
@@ -296,7 +321,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
     fmi2Status FN(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, CTYPE value[]) {           \
         ENTER(#FN, S_INITIALIZED)                                                                       \
         if (nvr > 0 && (!vr || !value)) return fail(in, #FN, "vr and value must not be NULL");         \
-        refresh_outputs(in);                                                                            \
+        if (!refresh_outputs(in, #FN)) return fmi2Error;                                                \
         for (size_t i = 0; i < nvr; i++) {                                                              \
             const VarInfo *v = lookup(in, #FN, vr[i], TYPE);                                            \
             if (!v) return fmi2Error;                                                                   \
@@ -458,16 +483,17 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
         return fail(in, fn, "the serialized state has %zu bytes, expected %zu", size, sizeof h + sizeof(SavedState));
     if (checksum(serializedState + sizeof h, sizeof(SavedState)) != h.checksum)
         return fail(in, fn, "the serialized state is corrupted (checksum mismatch)");
+    /* checked in a scratch copy: a refused state leaves the caller's one untouched */
+    SavedState tmp;
+    memcpy(&tmp, serializedState + sizeof h, sizeof tmp);
+    if (!(tmp.state & S_ANY_BUT_FATAL) || (tmp.state & (tmp.state - 1)) || !isfinite(tmp.s.time))
+        return fail(in, fn, "the serialized state holds an invalid instance state or time");
     SavedState *st = *FMUstate;
     if (!st) {
         st = in->cb.allocateMemory ? in->cb.allocateMemory(1, sizeof *st) : calloc(1, sizeof *st);
         if (!st) return fail(in, fn, "out of memory");
     }
-    memcpy(st, serializedState + sizeof h, sizeof *st);
-    if (!(st->state & S_ANY_BUT_FATAL) || (st->state & (st->state - 1))) {
-        if (!*FMUstate) { if (in->cb.freeMemory) in->cb.freeMemory(st); else free(st); }
-        return fail(in, fn, "the serialized state holds an invalid instance state");
-    }
+    *st = tmp;
     *FMUstate = st;
     return fmi2OK;
 }
@@ -529,11 +555,14 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     double t = in->s.time;
     if (!(communicationStepSize > 0.0) || !isfinite(communicationStepSize))
         return fail(in, fn, "communicationStepSize = %g must be a positive finite number", communicationStepSize);
-    if (fabs(currentCommunicationPoint - t) > 1e-12 * (1.0 + fabs(t)))
+    if (!isfinite(currentCommunicationPoint) || !(fabs(currentCommunicationPoint - t) <= 1e-12 * (1.0 + fabs(t))))
         return fail(in, fn, "currentCommunicationPoint = %.17g s differs from the FMU's time %.17g s", currentCommunicationPoint, t);
+    double t_end = currentCommunicationPoint + communicationStepSize;
+    if (in->stop_time_defined && t_end > in->stop_time + 1e-12 * (1.0 + fabs(in->stop_time)))
+        return fail(in, fn, "the step to %.17g s goes past the stopTime %.17g s set in fmi2SetupExperiment", t_end, in->stop_time);
     Message err = {{0}};
     in->s.time = currentCommunicationPoint;
-    if (!model_do_step(&in->s, currentCommunicationPoint + communicationStepSize, &err))
+    if (!model_do_step(&in->s, t_end, &err))
         return fail(in, fn, "%s", err.text);
     in->s.outputs_valid = 0;
     return fmi2OK;
@@ -550,10 +579,16 @@ static fmi2Status status_query(Instance *in, const char *fn, fmi2StatusKind s) {
     return fmi2OK;
 }
 
+/* FMI 2.0 4.2.3: a status the slave cannot provide is answered with fmi2Discard */
+static fmi2Status not_provided(Instance *in, const char *fn, const char *what) {
+    log_status(in, fmi2Warning, "logStatusWarning", "%s: %s", fn, what);
+    return fmi2Discard;
+}
+
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
     Instance *in = (Instance *)c;
     if (status_query(in, "fmi2GetStatus", s) != fmi2OK) return fmi2Error;
-    if (s != fmi2DoStepStatus || !value) return fail(in, "fmi2GetStatus", "only fmi2DoStepStatus is provided");
+    if (s != fmi2DoStepStatus || !value) return not_provided(in, "fmi2GetStatus", "only fmi2DoStepStatus is provided");
     *value = fmi2OK;
     return fmi2OK;
 }
@@ -561,7 +596,7 @@ fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *va
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
     Instance *in = (Instance *)c;
     if (status_query(in, "fmi2GetRealStatus", s) != fmi2OK) return fmi2Error;
-    if (s != fmi2LastSuccessfulTime || !value) return fail(in, "fmi2GetRealStatus", "only fmi2LastSuccessfulTime is provided");
+    if (s != fmi2LastSuccessfulTime || !value) return not_provided(in, "fmi2GetRealStatus", "only fmi2LastSuccessfulTime is provided");
     *value = in->s.time;
     return fmi2OK;
 }
@@ -570,13 +605,13 @@ fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Int
     Instance *in = (Instance *)c;
     (void)value;
     if (status_query(in, "fmi2GetIntegerStatus", s) != fmi2OK) return fmi2Error;
-    return fail(in, "fmi2GetIntegerStatus", "no Integer status is provided");
+    return not_provided(in, "fmi2GetIntegerStatus", "no Integer status is provided");
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
     Instance *in = (Instance *)c;
     if (status_query(in, "fmi2GetBooleanStatus", s) != fmi2OK) return fmi2Error;
-    if (s != fmi2Terminated || !value) return fail(in, "fmi2GetBooleanStatus", "only fmi2Terminated is provided");
+    if (s != fmi2Terminated || !value) return not_provided(in, "fmi2GetBooleanStatus", "only fmi2Terminated is provided");
     *value = fmi2False;
     return fmi2OK;
 }
@@ -585,5 +620,5 @@ fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2Stri
     Instance *in = (Instance *)c;
     (void)value;
     if (status_query(in, "fmi2GetStringStatus", s) != fmi2OK) return fmi2Error;
-    return fail(in, "fmi2GetStringStatus", "no String status is provided (doStep is synchronous)");
+    return not_provided(in, "fmi2GetStringStatus", "no String status is provided (doStep is synchronous)");
 }

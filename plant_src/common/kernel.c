@@ -70,6 +70,8 @@ static void evaluate(const FmuState *s, double t, const double *q, const double 
     ev->ok = chol_factor(NQ, ev->L) == 0;
     plant_forces(s->r, t, q, v, u, ev->F);
     plant_gaps(s->r, q, v, ev->f, ev->W, ev->Wdv);
+    memset(ev->lambda, 0, sizeof ev->lambda);
+    memset(ev->a, 0, sizeof ev->a);
     if (!ev->ok) return;
     memcpy(ev->MinvF, ev->F, sizeof ev->F);
     chol_solve(NQ, ev->L, ev->MinvF);
@@ -243,7 +245,7 @@ static int decide_contacts(FmuState *s, double t, Message *err) {
         int j = K[i], was = m->closed[j];
         m->closed[j] = lam[i] > 1e-12 * (1.0 + scale);
         if (was && !m->closed[j]) {
-            m->t_close[j] = -1.0;
+            m->t_close[j] = INFINITY;
             record_event(s, EV_DETACHED, t);
         } else if (!was && m->closed[j]) {
             record_event(s, EV_CLOSED, t);
@@ -328,8 +330,8 @@ static int impact(FmuState *s, double t, Message *err) {
 static int settle(FmuState *s, double t, Message *err) {
     MechState *m = &s->model;
     for (int j = 0; j < NC; j++) {
-        if (m->t_close[j] >= 0.0 && m->t_close[j] <= t + 1e-15 * (1.0 + fabs(t))) {
-            m->t_close[j] = -1.0;
+        if (m->t_close[j] <= t + 1e-15 * (1.0 + fabs(t))) {
+            m->t_close[j] = INFINITY;
             record_event(s, EV_CLOSED, t);
         }
     }
@@ -340,7 +342,7 @@ static int settle(FmuState *s, double t, Message *err) {
     for (int j = 0; j < NC; j++) {
         double w = dot(NQ, &ev.W[j * NQ], m->v);
         if (m->closed[j]) {
-            need_lcp |= ev.lambda[j] < 0.0;
+            need_lcp |= ev.lambda[j] <= 0.0;  /* -0.0 too: Brent can land exactly on the root */
         } else if (ev.f[j] <= gap_tol(s)) {
             need_impact |= w < -VEL_TOL;
             need_lcp |= fabs(w) <= VEL_TOL && dot(NQ, &ev.W[j * NQ], ev.a) + ev.Wdv[j] < 0.0;
@@ -406,7 +408,35 @@ static double locate(const FmuState *s, const Step *st, const Monitor *mo, doubl
     return (mo->kind == 0 || fb <= 0.0) ? b : c;
 }
 
-/* Earliest event inside an accepted step, or a time > t1 if none. */
+/* Normal velocity W_j(q) v of contact j on the dense output: where it changes sign from
+ * approaching to leaving, the gap has a minimum that the samples may straddle. */
+static double gap_rate(const FmuState *s, const Step *st, int j, double t) {
+    double y[NY], f[NC], W[NC * NQ], Wdv[NC];
+    dense(st, t, y);
+    plant_gaps(s->r, y, y + NQ, f, W, Wdv);
+    return dot(NQ, &W[j * NQ], y + NQ);
+}
+
+/* The zero of an event function in (ta, tk] where it goes from ga >= 0 to gk < 0. */
+static double bracket_zero(const FmuState *s, const Step *st, const Monitor *mo, double ta, double ga, double tk, double gk) {
+    double raw;
+    if (ga == 0.0) {
+        /* starts on its zero (a contact just released with zero velocity): find where it is
+         * positive first, or the event is at ta */
+        for (int i = 1; i <= 60; i++) {
+            double tp = ta + (tk - ta) * ldexp(1.0, -i);
+            double gp = monitor_value(s, st, mo, tp, &raw);
+            if (gp > 0.0) return locate(s, st, mo, tp, gp, tk, gk);
+            if (tp == ta) break;
+        }
+        return ta;
+    }
+    return ga > 0.0 ? locate(s, st, mo, ta, ga, tk, gk) : ta;
+}
+
+/* Earliest event inside an accepted step, or a time > t1 if none. The event functions are
+ * sampled at SAMPLES points; between two samples where a gap stays positive but its normal
+ * velocity turns from approaching to leaving, its minimum is found and tested as well. */
 static double find_event(const FmuState *s, const Step *st) {
     const MechState *m = &s->model;
     double t_first = INFINITY, raw;
@@ -414,10 +444,11 @@ static double find_event(const FmuState *s, const Step *st) {
     evaluate(s, st->t0, st->y0, st->y0 + NQ, m->closed, &ev0);
     for (int j = 0; j < NC; j++) {
         Monitor mo = {m->closed[j] ? 1 : 0, j, 0, 0.0, ev0.f[j]};
-        double threshold;
+        double threshold, wa = 0.0;
         if (mo.kind == 0) {
             mo.divided = ev0.f[j] <= gap_tol(s);
             mo.v0 = dot(NQ, &ev0.W[j * NQ], st->y0 + NQ);
+            wa = mo.v0;
             threshold = -1e-3 * gap_tol(s);
         } else {
             threshold = -1e-10 * (1.0 + fabs(ev0.lambda[j]));
@@ -428,9 +459,24 @@ static double find_event(const FmuState *s, const Step *st) {
             if (tk >= t_first) break;
             double gk = monitor_value(s, st, &mo, tk, &raw);
             if (gk < 0.0 && raw < threshold) {
-                double te = ga >= 0.0 ? locate(s, st, &mo, ta, ga, tk, gk) : ta;
-                if (te < t_first) t_first = te;
+                t_first = fmin(t_first, bracket_zero(s, st, &mo, ta, ga, tk, gk));
                 break;
+            }
+            if (mo.kind == 0) {
+                double wk = gap_rate(s, st, j, tk);
+                if (wa < 0.0 && wk > 0.0 && ga >= 0.0) {
+                    double lo = ta, hi = tk;
+                    for (int it = 0; it < 60 && hi - lo > 1e-15 * (1.0 + fabs(hi)); it++) {
+                        double mid = 0.5 * (lo + hi);
+                        if (gap_rate(s, st, j, mid) < 0.0) lo = mid; else hi = mid;
+                    }
+                    double gmin = monitor_value(s, st, &mo, hi, &raw);
+                    if (gmin < 0.0 && raw < threshold) {
+                        t_first = fmin(t_first, bracket_zero(s, st, &mo, ta, ga, hi, gmin));
+                        break;
+                    }
+                }
+                wa = wk;
             }
             ta = tk;
             ga = gk;
@@ -465,7 +511,8 @@ int model_do_step(FmuState *s, double t_end, Message *err) {
     while (t < t_end) {
         double t_stop = t_end;
         for (int j = 0; j < NC; j++)
-            if (m->t_close[j] >= 0.0 && m->t_close[j] < t_stop) t_stop = m->t_close[j];
+            if (m->t_close[j] < t_stop) t_stop = m->t_close[j];
+        if (!(m->h_try > 0.0) || !isfinite(m->h_try)) m->h_try = 1e-3;  /* a state set from outside */
         double h = m->h_try;
         int clipped = t + h >= t_stop;
         if (clipped) h = t_stop - t;
@@ -473,11 +520,18 @@ int model_do_step(FmuState *s, double t_end, Message *err) {
         memcpy(y + NQ, m->v, sizeof m->v);
         Step st;
         double e = dopri_step(s, t, h, y, &st);
-        if (e < 0.0) { message_set(err, "the mass matrix or the Delassus matrix of the closed contacts became singular near t = %.17g s", t); return 0; }
+        if (e < 0.0) {
+            message_set(err, "the mass matrix or the Delassus matrix of the closed contacts became singular near t = %.17g s", t);
+            return 0;
+        }
+        if (!isfinite(e)) {
+            message_set(err, "the state became infinite or NaN near t = %.17g s: check the magnitudes of the parameters and inputs", t);
+            return 0;
+        }
         double fac = e == 0.0 ? 5.0 : fmin(5.0, fmax(0.2, 0.9 * pow(e, -0.2)));
         if (e > 1.0) {
             m->h_try = h * fmin(1.0, fac);
-            if (m->h_try < 1e-14 * (1.0 + fabs(t))) {
+            if (m->h_try < 1e-14 * (1.0 + fabs(t)) || t + m->h_try == t) {
                 message_set(err, "the step size fell below %.3g s at t = %.17g s (rtol and atol too tight, or stiff mechanics)", m->h_try, t);
                 return 0;
             }
@@ -512,7 +566,7 @@ int model_initialize(FmuState *s, Message *err) {
         m->q[i] = PAR(IDX_Q0[i]);
         m->v[i] = PAR(IDX_V0[i]);
     }
-    for (int j = 0; j < NC; j++) m->t_close[j] = -1.0;
+    for (int j = 0; j < NC; j++) m->t_close[j] = INFINITY;
     m->h_try = 1e-3;
     m->t_event = s->time;
     m->t_step_event = s->time;
@@ -554,7 +608,7 @@ void model_outputs(FmuState *s) {
         s->r[IDX_GAP[j]] = ev.f[j];
         s->r[IDX_LAMBDA[j]] = m->closed[j] ? ev.lambda[j] : 0.0;
         s->r[IDX_IMPULSE[j]] = m->impulse[j];
-        s->b[IDX_CLOSED[j]] = m->closed[j] && m->t_close[j] < 0.0;
+        s->b[IDX_CLOSED[j]] = m->closed[j] && m->t_close[j] == INFINITY;
     }
     s->r[R_T_EVENT] = m->t_event;
     s->r[R_T_STEP_EVENT] = m->step_has_inner ? m->t_step_event : s->time;
@@ -568,20 +622,27 @@ int model_output_derivative(FmuState *s, int idx, double *value) {
     MechState *m = &s->model;
     Eval ev;
     evaluate(s, s->time, m->q, m->v, m->closed, &ev);
+    if (!ev.ok) return 0;
     for (int i = 0; i < NQ; i++) {
         if (idx == IDX_Q[i]) { *value = m->v[i]; return 1; }
-        if (idx == IDX_V[i]) { *value = ev.a[i]; return ev.ok; }
+        if (idx == IDX_V[i]) { *value = ev.a[i]; return 1; }
     }
     for (int j = 0; j < NC; j++)
         if (idx == IDX_GAP[j]) { *value = dot(NQ, &ev.W[j * NQ], m->v); return 1; }
-    /* a plant output: central difference along the flow */
-    double h = 1e-6, qp[NQ], vp[NQ], rp[ALLOC(NR)], rm[ALLOC(NR)];
-    memcpy(rp, s->r, sizeof rp);
-    memcpy(rm, s->r, sizeof rm);
-    for (int i = 0; i < NQ; i++) { qp[i] = m->q[i] + h * m->v[i]; vp[i] = m->v[i] + h * ev.a[i]; }
-    plant_outputs(rp, qp, vp);
-    for (int i = 0; i < NQ; i++) { qp[i] = m->q[i] - h * m->v[i]; vp[i] = m->v[i] - h * ev.a[i]; }
-    plant_outputs(rm, qp, vp);
-    *value = (rp[idx] - rm[idx]) / (2.0 * h);
-    return ev.ok;
+    /* any other output (contact forces, plant outputs): central difference along the flow,
+     * state and inputs moved together by +-h */
+    double h = 1e-6 * (1.0 + fabs(s->time));
+    FmuState plus = *s, minus = *s;
+    for (int i = 0; i < NQ; i++) {
+        plus.model.q[i] += h * m->v[i];
+        plus.model.v[i] += h * ev.a[i];
+        minus.model.q[i] -= h * m->v[i];
+        minus.model.v[i] -= h * ev.a[i];
+    }
+    plus.time += h;
+    minus.time -= h;
+    model_outputs(&plus);
+    model_outputs(&minus);
+    *value = (plus.r[idx] - minus.r[idx]) / (2.0 * h);
+    return isfinite(*value);
 }

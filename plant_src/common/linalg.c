@@ -46,7 +46,29 @@ static void pivot(int m, double T[][TCOLS], int row, int col) {
     }
 }
 
+static int lemke(int m, const double *A, const double *b, double *z, double *w);
+
+/* Scales A to a unit diagonal first, so that the pivot tolerances are relative (a Delassus
+ * matrix is in 1/kg: a heavy or a light plant must be solved alike). */
 int lcp_lemke(int m, const double *A, const double *b, double *z, double *w) {
+    if (m < 0 || m > KMAX) return -1;
+    double sc[KMAX], As[KMAX * KMAX], bs[KMAX];
+    for (int i = 0; i < m; i++) sc[i] = A[i * m + i] > 0.0 ? 1.0 / sqrt(A[i * m + i]) : 1.0;
+    for (int i = 0; i < m; i++) {
+        bs[i] = sc[i] * b[i];
+        for (int j = 0; j < m; j++) As[i * m + j] = sc[i] * A[i * m + j] * sc[j];
+    }
+    if (lemke(m, As, bs, z, w) != 0) return -1;
+    for (int i = 0; i < m; i++) z[i] *= sc[i];
+    for (int i = 0; i < m; i++) {
+        double s = b[i];
+        for (int j = 0; j < m; j++) s += A[i * m + j] * z[j];
+        w[i] = s;
+    }
+    return 0;
+}
+
+static int lemke(int m, const double *A, const double *b, double *z, double *w) {
     double T[KMAX][TCOLS];
     int basis[KMAX];
     int rhs = 2 * m + 1, art = 2 * m;
