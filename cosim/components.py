@@ -58,11 +58,14 @@ class FMUComponent:
         self._rollback = fmi2FMUstate()   # one state buffer, overwritten at every step (FMI 2.0 2.1.8)
         self._events = None
         if self.native_events:
-            self._read_events = self.reader(["step_events", "t_step_event", "event_kind", "t_event"])
+            self._read_events = self.reader(["step_events", "t_step_event", "event_kind", "t_event", "impacts"])
+        self._impacts_seen = 0
 
     # -- set-up and values
     def initialize(self, start_time: float, stop_time: float | None = None) -> None:
         self.fmu.initialize(parameters=self.parameters, start_time=start_time, stop_time=stop_time)
+        self._events = None
+        self._impacts_seen = self._event_outputs()[4] if self.native_events else 0
 
     def feedthrough(self, output: str) -> set[str]:
         return self._feedthrough.get(output, set(self.inputs))
@@ -148,7 +151,7 @@ class FMUComponent:
     def event_inside(self, t: float, h: float, saved, before: list[float]) -> float | None:
         """Time of the first event strictly inside (t, t + h) of the step just taken, or None."""
         if self.native_events:
-            n, t_first, _, _ = self._event_outputs()
+            n, t_first = self._event_outputs()[:2]
             return t_first if n > 0 and t_first < t + h else None
         if not self.indicators:
             return None
@@ -177,11 +180,15 @@ class FMUComponent:
         start after an input change, or an event the policy does not locate)."""
         if not self.native_events:
             return []
-        n, _, kind, t_event = self._event_outputs()
+        n, _, kind, t_event, impacts = self._event_outputs()
+        new_impacts, self._impacts_seen = impacts - self._impacts_seen, impacts
         if n == 0:
             return []
         at_end = self.fmu.time - t_event <= tol + 1e-12 * max(1.0, abs(t_event))
-        return [(EVENT_KINDS.get(int(kind), "event"), t_event, at_end)]
+        kind = EVENT_KINDS.get(int(kind), "event")
+        # an impact that closes the contact at once (e = 0) ends as "contact closed": both are said
+        found = [("impact", t_event, at_end)] if new_impacts > 0 and kind != "impact" else []
+        return found + [(kind, t_event, at_end)]
 
     def close(self) -> None:
         if self._rollback and self.fmu.slave is not None:

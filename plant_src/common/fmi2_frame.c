@@ -519,12 +519,21 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
         if (order[i] < 1 || order[i] > MAX_INPUT_ORDER)
             return fail(in, fn, "derivative order %d of '%s' is not supported (1 to %d)", order[i], v->name, MAX_INPUT_ORDER);
         if (!isfinite(value[i])) return fail(in, fn, "derivative of '%s' = %g must be a finite number", v->name, value[i]);
-        /* a new polynomial starts at the current communication point, from the input's value there */
+        /* the polynomial is re-expanded about the current communication point, so that a
+         * derivative set here continues it: value and lower derivatives carry over */
         if (in->s.t_input[slot] != in->s.time) {
-            double u[ALLOC(NU)];
+            double u[ALLOC(NU)], tau = in->s.time - in->s.t_input[slot], d[MAX_INPUT_ORDER];
             frame_inputs_at(&in->s, in->s.time, u);
+            for (int k = 0; k < MAX_INPUT_ORDER; k++) {
+                double sum = 0.0, p = 1.0;
+                for (int j = k; j < MAX_INPUT_ORDER; j++) {
+                    sum += in->s.du[slot][j] * p;
+                    p *= tau / (j - k + 1);
+                }
+                d[k] = sum;
+            }
             in->s.r[v->index] = u[slot];
-            for (int k = 0; k < MAX_INPUT_ORDER; k++) in->s.du[slot][k] = 0.0;
+            memcpy(in->s.du[slot], d, sizeof d);
             in->s.t_input[slot] = in->s.time;
         }
         in->s.du[slot][order[i] - 1] = value[i];
