@@ -1,22 +1,50 @@
 """The ``cosim`` command line; each command is a thin layer over the API of the same name.
 
     cosim build [--force] [DIR ...]       C sources -> fmus/*.fmu (cosim.build.build_all)
-    cosim list                            FMUs and their variables
+    cosim list                            FMUs, their variables, and the scenarios
+    cosim run SCENARIO [options]          a scenario: CSV, plots, checks (cosim.scenario.Scenario)
+    cosim check SCENARIO [--variant V]    run a scenario's checks; exit 0 only if all hold
+    cosim regress [SCENARIO ...]          every scenario's checks, each variant
     cosim simulate FMU [options]          one plant, event-located (cosim.master.simulate_plant)
-    cosim demo [--out DIR]                every plant's default experiment: CSV, PNG, summary
+    cosim demo [--out DIR]                every plant's default experiment and the flagship scenarios
 """
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import time
 from pathlib import Path
 
 from .build import ROOT, BuildError, build_all
 from .fmu import FMU, FMUError
+from .master import ConfigError
+from .scenario import Scenario, ScenarioError
 from .spec import SpecError
 
 FMU_DIR = ROOT / "fmus"
+SCENARIO_DIR = ROOT / "scenarios"
+FLAGSHIP = ["billiard_pentagon.toml"]
+
+
+class Progress:
+    """A progress bar on stderr for runs that last more than a second."""
+
+    def __init__(self, label: str, enabled: bool):
+        self.label, self.enabled, self.t0, self.last = label, enabled, time.perf_counter(), -1
+
+    def __call__(self, t, start, stop):
+        if not self.enabled or time.perf_counter() - self.t0 < 1.0:
+            return
+        pct = int(100 * (t - start) / (stop - start))
+        if pct != self.last:
+            self.last = pct
+            bar = "#" * (pct // 4)
+            print(f"\r{self.label} [{bar:<25}] {pct:3d}% t = {t:.4g} s", end="", file=sys.stderr, flush=True)
+
+    def done(self):
+        if self.enabled and self.last >= 0:
+            print(file=sys.stderr)
 
 
 def _find_fmu(name: str) -> Path:
@@ -89,6 +117,68 @@ def run_default(path: Path, out_dir: Path | None, sets: dict | None = None, stop
         return summary
 
 
+def _parse_component_sets(items: list[str]) -> dict[str, dict[str, float]]:
+    out = {}
+    for comp_var, value in _parse_sets(items).items():
+        comp, dot, var = comp_var.partition(".")
+        if not dot:
+            raise SystemExit(f"cosim: --set {comp_var}=...: name the component, as in plant.e=0.5")
+        out.setdefault(comp, {})[var] = value
+    return out
+
+
+def run_scenario(path, variant=None, sets=None, locate=None, out_dir=None, csv=None, quiet=False, progress=True):
+    """Runs a scenario, writes its CSV and plots, evaluates its checks; returns (scenario, result, checks)."""
+    from .results import plot_spec, write_csv
+
+    sc = Scenario(path, variant=variant, overrides=sets, locate_events=locate)
+    bar = Progress(Path(path).stem, progress and sys.stderr.isatty())
+    result = sc.run(progress=bar)
+    bar.done()
+    checks = sc.evaluate(result)
+    written = []
+    if csv:
+        written.append(write_csv(result, csv))
+    if out_dir is not None:
+        for spec in sc.plots:
+            written.append(plot_spec(result, spec, out_dir))
+    if not quiet:
+        title = sc.info.get("title", "")
+        print(f"{Path(path).name}{' [' + variant + ']' if variant else ''}: {title}")
+        print(f"  reproduces {sc.info.get('paper')}, {sc.info.get('figure', '')}")
+        print(f"  {sc.stop - sc.start:g} s in {result.wall_time:.3f} s wall: {result.steps} steps, "
+              f"{result.rollbacks} rollbacks, {len(result.events)} events")
+        for c in checks:
+            print(f"  {c}")
+        for p in written:
+            print(f"  wrote {p}")
+    return sc, result, checks
+
+
+def cmd_run(args) -> int:
+    out = Path(args.plot) if args.plot else None
+    run_scenario(args.scenario, args.variant, _parse_component_sets(args.set),
+                 False if args.no_event_location else None, out, args.csv)
+    return 0
+
+
+def cmd_check(args) -> int:
+    _, _, checks = run_scenario(args.scenario, args.variant, _parse_component_sets(args.set),
+                                False if args.no_event_location else None)
+    return 0 if all(c.passed for c in checks) else 1
+
+
+def cmd_regress(args) -> int:
+    paths = [Path(p) for p in args.scenarios] or sorted(SCENARIO_DIR.glob("*.toml"))
+    failed = 0
+    for path in paths:
+        for variant in [None] + Scenario(path).variants:
+            _, _, checks = run_scenario(path, variant, progress=False)
+            failed += sum(not c.passed for c in checks)
+    print(f"regress: {len(paths)} scenarios, {'all checks hold' if not failed else f'{failed} checks failed'}")
+    return 0 if not failed else 1
+
+
 def cmd_build(args) -> int:
     roots = [Path(d) for d in args.dirs] or None
     build_all(roots, force=args.force)
@@ -96,6 +186,15 @@ def cmd_build(args) -> int:
 
 
 def cmd_list(args) -> int:
+    print("scenarios:")
+    for path in sorted(SCENARIO_DIR.glob("*.toml")):
+        try:
+            sc = Scenario(path)
+            variants = f" (variants: {', '.join(sc.variants)})" if sc.variants else ""
+            print(f"  {path.name}: {sc.info.get('title')} [{sc.info.get('paper')}, {sc.info.get('figure', '')}]{variants}")
+        except ScenarioError as err:
+            print(f"  {path.name}: invalid: {err}")
+    print("FMUs:")
     fmus = sorted(FMU_DIR.glob("*.fmu"))
     if not fmus:
         print("no FMUs in fmus/: run `cosim build`")
@@ -136,6 +235,16 @@ def cmd_demo(args) -> int:
         ev = f"{s['last_event'][1]} at {s['last_event'][0]:.12g} s" if s["last_event"] else "-"
         lines.append(f"| {s['model']} | {s['stop']} | {s['step']} | {s['wall_s']:.3f} | {s['steps']} | "
                      f"{s['rollbacks']} | {s['impacts']} | {s['events']} | {ev} |")
+    lines += ["", "## Flagship scenarios", ""]
+    for name in FLAGSHIP:
+        path = SCENARIO_DIR / name
+        for variant in [None] + Scenario(path).variants:
+            sc, result, checks = run_scenario(path, variant, out_dir=out, csv=out / f"{path.stem}{'_' + variant if variant else ''}.csv")
+            lines.append(f"### {name}{' [' + variant + ']' if variant else ''}: {sc.info.get('title')}")
+            lines.append(f"reproduces {sc.info.get('paper')}, {sc.info.get('figure', '')}; "
+                         f"{result.steps} steps, {result.rollbacks} rollbacks, {len(result.events)} events, "
+                         f"{result.wall_time:.3f} s wall")
+            lines += [f"- {c}" for c in checks] + [""]
     (out / "summary.md").write_text("\n".join(lines) + "\n")
     print(f"wrote {out / 'summary.md'}")
     return 0
@@ -159,6 +268,23 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", type=Path, help="write a PNG plot")
     p.add_argument("--no-event-location", action="store_true", help="fixed grid: events are not communication points")
     p.set_defaults(func=cmd_simulate)
+    p = sub.add_parser("run", help="run a scenario file")
+    p.add_argument("scenario", help="path to a scenario .toml")
+    p.add_argument("--variant", help="a [variants.NAME] of the scenario")
+    p.add_argument("--csv", type=Path, help="write every recorded signal as CSV (columns time, component.variable)")
+    p.add_argument("--plot", metavar="DIR", help="write the scenario's [[plots]] into DIR")
+    p.add_argument("--set", action="append", default=[], metavar="COMP.NAME=VALUE", help="override a parameter")
+    p.add_argument("--no-event-location", action="store_true", help="fixed grid: events are not communication points")
+    p.set_defaults(func=cmd_run)
+    p = sub.add_parser("check", help="run a scenario's checks; exit status 0 only if all hold")
+    p.add_argument("scenario")
+    p.add_argument("--variant")
+    p.add_argument("--set", action="append", default=[], metavar="COMP.NAME=VALUE")
+    p.add_argument("--no-event-location", action="store_true")
+    p.set_defaults(func=cmd_check)
+    p = sub.add_parser("regress", help="every scenario's checks, with each variant")
+    p.add_argument("scenarios", nargs="*")
+    p.set_defaults(func=cmd_regress)
     p = sub.add_parser("demo", help="run every plant's default experiment, write CSV, PNG and summary")
     p.add_argument("--out", default=str(ROOT / "out"), help="output folder (default: out/)")
     p.set_defaults(func=cmd_demo)
@@ -166,10 +292,12 @@ def make_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    if hasattr(signal, "SIGPIPE"):
+        signal.signal(signal.SIGPIPE, signal.SIG_DFL)   # `cosim list | head` ends quietly
     args = make_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (SpecError, BuildError, FMUError, KeyError, FileNotFoundError) as err:
+    except (SpecError, BuildError, FMUError, ScenarioError, ConfigError, KeyError, FileNotFoundError) as err:
         msg = err.args[0] if isinstance(err, KeyError) and err.args else err
         print(f"cosim: {msg}", file=sys.stderr)
         return 2

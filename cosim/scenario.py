@@ -138,6 +138,8 @@ class Scenario:
         if locate_events is not None:
             self.locate_events = locate_events
         self.time_events = bool(_typed(ev, "time_events", (bool,), "events", p, True))
+        if locate_events is False:
+            self.time_events = False   # a fixed grid: no event of any kind is a communication point
         self.coincidence = float(_typed(ev, "coincidence", NUMBER, "events", p, 1e-9))
         self.min_interval = float(_typed(ev, "min_interval", NUMBER, "events", p, 0.0))
         self.forward_derivatives = bool(_typed(ev, "forward_derivatives", (bool,), "events", p, True))
