@@ -102,7 +102,7 @@ def generate_header(spec: Spec, guid: str) -> str:
     lines += [f"#define {prefix[x.type]}{x.name} {x.index}" for x in v]
     lines += ["", "/* position of each input in the input vector u */"]
     lines += [f"#define U_{x.name} {i}" for i, x in enumerate(spec.inputs)]
-    if spec.kind == "controller":
+    if spec.kind != "plant":
         lines += ["", "extern const int IDX_INPUT[NU > 0 ? NU : 1];",
                   "/* a controller keeps its state in its variables */",
                   "typedef struct { int unused; } ControllerState;", "#define MODEL_STATE_TYPE ControllerState",
@@ -149,7 +149,7 @@ def generate_tables(spec: Spec, guid: str) -> str:
         "const VarInfo MODEL_VARS[NVARS] = {", *rows, "};", "",
         f"const int IDX_INPUT[NU > 0 ? NU : 1] = {idx([x.name for x in spec.inputs])};",
     ]
-    if spec.kind == "controller":
+    if spec.kind != "plant":
         return "\n".join(head + ["", "void model_start_values(FmuState *s) {", *starts,
                                  "    s->r[V_next_event_time] = INFINITY;", "}", ""])
     return "\n".join(head + [

@@ -7,7 +7,8 @@ time event, and says whether an event happened inside its last step and when:
 
 - our plant FMUs export it (``step_events``, ``t_step_event``, ``event_kind``);
 - for a foreign FMU the scenario declares indicator outputs; a sign change over a step is
-  bracketed by bisection with rollback to the declared tolerance;
+  bracketed by bisection with rollback to the declared tolerance (such an FMU shows only its
+  communication points: a sign change that reverts within one step is not seen);
 - a block has no state events of its own; its time events come from ``next_event``.
 """
 from __future__ import annotations

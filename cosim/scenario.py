@@ -58,7 +58,8 @@ def _keys(table, allowed, where, path):
         raise ScenarioError(f"{path}: [{where}] must be a table")
     for k in table:
         if k not in allowed:
-            raise ScenarioError(f"{path}: unknown key '{where}.{k}' (valid keys: {', '.join(sorted(allowed))})")
+            name = f"{where}.{k}" if where else k
+            raise ScenarioError(f"{path}: unknown key '{name}' (valid keys: {', '.join(sorted(allowed))})")
 
 
 def _typed(table, key, types, where, path, default=None, required=False):

@@ -14,9 +14,11 @@ A spec names, for a plant:
   ``min``/``max``/``positive`` and ``description``.
 
 A controller (``kind = "controller"``, a folder of ``controllers/``) has no coordinates or
-contacts; its outputs say whether they depend directly on the inputs (``feedthrough``), and it
-gets the output ``next_event_time``, the time of its next time event (+inf if none), which the
-master turns into a communication point.
+contacts; its C file implements the model interface (model.h) itself. Its outputs say whether
+they depend directly on the inputs (``feedthrough``), and it gets the output
+``next_event_time``, the time of its next time event (+inf if none), which the master turns into
+a communication point. ``kind = "model"`` is the same for anything else that is not a plant of
+the kernel (a test model with its own integrator, say).
 """
 from __future__ import annotations
 
@@ -138,8 +140,8 @@ def load_spec(path: str | Path) -> Spec:
     if not _NAME.match(model_name):
         raise SpecError(f"{path}: model_name = {model_name!r} must be a C identifier")
     kind = data.get("kind", "plant")
-    if kind not in ("plant", "controller"):
-        raise SpecError(f"{path}: kind = {kind!r} (valid: 'plant', 'controller')")
+    if kind not in ("plant", "controller", "model"):
+        raise SpecError(f"{path}: kind = {kind!r} (valid: 'plant', 'controller', 'model')")
     experiment = data.get("experiment", {})
     _check_keys(experiment, {"start", "stop", "step"}, "experiment", path)
     coords = data.get("coordinates", [])
@@ -151,12 +153,13 @@ def load_spec(path: str | Path) -> Spec:
     if len(contacts) > MAX_CONTACTS:
         raise SpecError(f"{path}: {len(contacts)} contacts: the kernel's LCP solver takes at most {MAX_CONTACTS} "
                         f"(KMAX in plant_src/common/linalg.h)")
-    if kind == "controller" and (coords or contacts):
+    direct = kind in ("controller", "model")   # implements model.h itself, without the kernel
+    if direct and (coords or contacts):
         raise SpecError(f"{path}: a controller has no [[coordinates]] or [[contacts]] (they belong to plants)")
     spec = Spec(path=path, model_name=model_name, description=data.get("description", ""), kind=kind,
                 experiment=experiment, coordinates=coords, contacts=contacts)
     variables: list[Variable] = []
-    if kind == "controller":
+    if direct:
         for i, p in enumerate(data.get("parameters", [])):
             variables.append(_user_variable(p, "parameter", f"parameters[{i}]", path))
         for i, u in enumerate(data.get("inputs", [])):

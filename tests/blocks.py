@@ -1,0 +1,52 @@
+"""Python blocks used by the master's tests."""
+import math
+
+from cosim.block import Block
+
+
+class Ramp(Block):
+    """u(t) = a + b (t - t0): linear in time, with its derivative, so that a consumer that
+    interpolates its inputs applies it exactly."""
+    inputs = {}
+    outputs = ("u",)
+    parameters = {"a": 0.0, "b": 1.0, "t0": 0.0}
+    units = {"u": "N"}
+    feedthrough = False
+
+    def output(self, t, u):
+        return {"u": self.a + self.b * (t - self.t0)}
+
+    def output_derivative(self, t, u):
+        return {"u": self.b}
+
+
+class Gain(Block):
+    inputs = {"y": None}
+    outputs = ("u",)
+    parameters = {"k": 1.0}
+
+    def output(self, t, u):
+        return {"u": -self.k * u["y"]}
+
+
+class Clock(Block):
+    """Time events at the given instants; counts the event points it is called at."""
+    inputs = {"y": 0.0}
+    outputs = ("n",)
+    parameters = {"times": (0.123, 0.456, 0.789)}
+    feedthrough = False
+
+    def start(self, t):
+        self.n = 0
+        self.seen = []
+
+    def output(self, t, u):
+        return {"n": float(self.n)}
+
+    def next_event(self, t):
+        later = [x for x in self.times if x > t]
+        return min(later) if later else math.inf
+
+    def event(self, t, events, u):
+        self.n += 1
+        self.seen.append((t, tuple(events), u["y"]))

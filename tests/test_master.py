@@ -1,0 +1,214 @@
+"""The master on small scenarios with closed forms: exact polynomial inputs, time events,
+foreign FMUs located by bracketing, evaluation order, and the errors of bad scenario files."""
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from cosim.build import ROOT
+from cosim.scenario import Scenario, ScenarioError
+
+G = 9.81
+
+BALL_AND_RAMP = """
+connections = ["ramp.u -> ball.F"]
+[scenario]
+title = "a ball pushed by a ramp"
+paper = "none: a closed form"
+[time]
+start = 0.0
+stop = 2.0
+step = 0.1
+[events]
+forward_derivatives = true
+[components.ball]
+fmu = "BouncingBall"
+parameters = { h0 = 100.0, m = 2.0 }
+[components.ramp]
+block = "tests/blocks.py:Ramp"
+parameters = { a = 3.0, b = 5.0 }
+"""
+
+
+def scenario(tmp_path, text, name="s.toml", **kw):
+    path = tmp_path / name
+    path.write_text(textwrap.dedent(text))
+    return Scenario(path, **kw)
+
+
+def test_linear_input_reaches_the_plant_exactly(tmp_path, fmus):
+    """F = a + b t from a block with its derivative: in flight m h'' = F - m g, so
+    h = h0 - g t^2/2 + (a t^2/2 + b t^3/6)/m at every sample, to round-off."""
+    r = scenario(tmp_path, BALL_AND_RAMP).run()
+    t, m, a, b = r.time, 2.0, 3.0, 5.0
+    exact = 100.0 - G * t ** 2 / 2 + (a * t ** 2 / 2 + b * t ** 3 / 6) / m
+    assert np.max(np.abs(r["ball.h"] - exact)) < 1e-12
+    np.testing.assert_allclose(r["ramp.u"], a + b * t, rtol=1e-15)
+    # held constant over each step instead, the same run is off by O(b h^2)
+    held = scenario(tmp_path, BALL_AND_RAMP.replace("forward_derivatives = true", "forward_derivatives = false")).run()
+    assert np.max(np.abs(held["ball.h"] - exact)) > 1e-3
+
+
+def test_time_events_of_a_block_are_communication_points(tmp_path, fmus):
+    text = BALL_AND_RAMP.replace('connections = ["ramp.u -> ball.F"]', 'connections = ["ball.h -> clock.y"]')
+    text = text.replace('[components.ramp]\nblock = "tests/blocks.py:Ramp"\nparameters = { a = 3.0, b = 5.0 }',
+                        '[components.clock]\nblock = "tests/blocks.py:Clock"')
+    sc = scenario(tmp_path, text)
+    r = sc.run()
+    for te in (0.123, 0.456, 0.789):
+        assert np.any(r.time == te)
+        i = np.flatnonzero(r.time == te)[-1]
+        assert abs(r["ball.h"][i] - (100.0 - G * te ** 2 / 2)) < 1e-12
+    assert r["clock.n"][-1] == 3
+    assert [(t, k) for t, c, k in r.events] == [(0.123, "time"), (0.456, "time"), (0.789, "time")]
+
+
+FOREIGN = """
+[scenario]
+title = "a compliant ball, located by its gap"
+paper = "none: a closed form"
+[time]
+stop = 0.6
+step = 0.05
+[events]
+indicators = { ball = { h = -1 } }
+[components.ball]
+fmu = "CompliantBall"
+parameters = { k = 1e3, c = 2.0 }     # a contact of about 0.1 s, longer than a step
+"""
+
+
+@pytest.mark.parametrize("tol", [1e-6, 1e-10])
+def test_foreign_fmu_event_located_by_bracketing(tmp_path, fmus, tol):
+    """CompliantBall exports no event outputs; its gap h crosses zero at sqrt(2 h0 / g) (free fall,
+    integrated exactly by its RK4). Bracketing the declared indicator puts a communication point
+    within the tolerance after it. (A foreign FMU shows only its communication points: a sign
+    change that reverts within one step is not seen, hence a contact longer than a step here.)"""
+    sc = scenario(tmp_path, FOREIGN)
+    master = sc.master()
+    master.components["ball"].indicator_tol = tol
+    r = master.run(sc.start, sc.stop)
+    t1 = np.sqrt(2 / G)
+    located = [t for t in r.time if t1 - 1e-15 <= t <= t1 + tol]
+    assert len(located) >= 1, "no sample within the tolerance after the touchdown"
+    assert r.rollbacks >= 1 and r.bracket_steps >= np.log2(0.05 / tol) - 1
+    i = np.flatnonzero(r.time == located[0])[0]
+    assert -1e-9 <= -r["ball.h"][i] <= G * t1 * tol * 1.01    # just past the zero, by at most v tol
+    print(f"bracketing to {tol:g}: {r.rollbacks} rollbacks, {r.bracket_steps} bracketing steps")
+
+
+def test_outputs_seen_by_a_feedthrough_block_are_those_of_the_same_instant(tmp_path, fmus):
+    """ball.h -> gain (feedthrough) -> recorded: at every sample gain.u = -k ball.h exactly, and
+    the plant input is the gain output of the same instant (no one-step delay)."""
+    text = """
+    connections = ["ball.h -> gain.y", "gain.u -> ball.F"]
+    [scenario]
+    title = "feedback through a gain"
+    paper = "none"
+    [time]
+    stop = 1.0
+    step = 0.01
+    [components.ball]
+    fmu = "BouncingBall"
+    parameters = { h0 = 0.5, e = 0.5 }
+    [components.gain]
+    block = "tests/blocks.py:Gain"
+    parameters = { k = 2.0 }
+    [record]
+    signals = ["ball.h", "gain.u", "ball.F"]
+    """
+    r = scenario(tmp_path, text).run()
+    acting = r.side != -1
+    np.testing.assert_array_equal(r["gain.u"][acting], -2.0 * r["ball.h"][acting])
+    np.testing.assert_array_equal(r["ball.F"][acting], r["gain.u"][acting])
+
+
+BAD = [
+    ("stop = 2.0", "stopp = 2.0", ["s.toml", "unknown key 'time.stopp'", "valid keys", "stop"]),
+    ("step = 0.1", 'step = "fast"', ["'time.step'", "int or float"]),
+    ("step = 0.1", "step = -0.1", ["time.step", "must be > 0"]),
+    ('fmu = "BouncingBall"', 'fmu = "Nope"', ["components.ball.fmu = 'Nope'", "no such FMU", "BouncingBall"]),
+    ("h0 = 100.0", "hh0 = 100.0", ["components.ball.parameters.hh0", "no parameter or input 'hh0'", "h0"]),
+    ('"ramp.u -> ball.F"', '"ramp.u -> ball.G"', ["connections[0]", "'ball.G' is no input", "inputs: F"]),
+    ('"ramp.u -> ball.F"', '"ramp.v -> ball.F"', ["connections[0]", "'ramp.v' is no output", "outputs: u"]),
+    ('"ramp.u -> ball.F"', '"ball.h -> ball.h"', ["connections[0]", "'ball.h' is an output"]),
+    ('"ramp.u -> ball.F"', '"rump.u -> ball.F"', ["connections[0]", "no component 'rump'", "ball, ramp"]),
+    ('"ramp.u -> ball.F"', '"ramp.u - ball.F"', ["connections[0]", "plant.x -> controller.x"]),
+    ('"ramp.u -> ball.F"', '"ramp.u -> ball.F", "ramp.u -> ball.F"', ["connections[1]", "already connected"]),
+    ('"ramp.u -> ball.F"', '"ball.v -> ball.F"', ["connections[0]", "in m/s", "in N"]),
+    ("b = 5.0", "bb = 5.0", ["components.ramp.parameters", "Ramp has no parameter 'bb'", "a, b, t0"]),
+    ('block = "tests/blocks.py:Ramp"', 'block = "tests/blocks.py:Rump"', ["components.ramp.block", "no Block subclass 'Rump'"]),
+    ('block = "tests/blocks.py:Ramp"', 'block = "tests/nope.py:Ramp"', ["components.ramp.block", "path/file.py:Class"]),
+    ('[components.ramp]', '[components.ramp]\nfmu = "BouncingBall"', ["components.ramp", "exactly one of 'fmu'"]),
+    ("[events]", "[event]", ["unknown key 'event'", "events"]),
+    ("forward_derivatives = true", "locate = 1", ["'events.locate' = 1", "bool"]),
+    ('paper = "none: a closed form"', "", ["'scenario.paper' is required"]),
+]
+
+
+@pytest.mark.parametrize("old, new, words", BAD)
+def test_bad_scenario_files_name_the_file_the_key_and_the_choices(tmp_path, fmus, old, new, words):
+    assert old in BALL_AND_RAMP
+    with pytest.raises(ScenarioError) as err:
+        scenario(tmp_path, BALL_AND_RAMP.replace(old, new, 1)).master()
+    for w in words:
+        assert w in str(err.value), str(err.value)
+
+
+def test_unconnected_input_without_start_and_algebraic_loop(tmp_path, fmus):
+    text = """
+    connections = [CONN]
+    [scenario]
+    title = "gains"
+    paper = "none"
+    [time]
+    stop = 1.0
+    step = 0.1
+    [components.g1]
+    block = "tests/blocks.py:Gain"
+    [components.g2]
+    block = "tests/blocks.py:Gain"
+    """
+    with pytest.raises(ScenarioError, match=r"input 'g2.y' is not connected and has no start value"):
+        scenario(tmp_path, text.replace("CONN", '"g2.u -> g1.y"')).master()
+    with pytest.raises(ScenarioError) as err:
+        scenario(tmp_path, text.replace("CONN", '"g1.u -> g2.y", "g2.u -> g1.y"')).master()
+    assert "algebraic loop" in str(err.value) and "connections[0]" in str(err.value)
+
+
+def test_missing_or_broken_file_and_unknown_variant(tmp_path):
+    with pytest.raises(ScenarioError, match="no such scenario file"):
+        Scenario(tmp_path / "none.toml")
+    (tmp_path / "broken.toml").write_text("[time\nstop = 1")
+    with pytest.raises(ScenarioError, match="not valid TOML"):
+        Scenario(tmp_path / "broken.toml")
+    with pytest.raises(ScenarioError, match="no variant 'nope' .variants: fmu"):
+        Scenario(ROOT / "scenarios" / "billiard_pentagon.toml", variant="nope")
+
+
+def cli(*args):
+    return subprocess.run([sys.executable, "-m", "cosim", *args], capture_output=True, text=True, cwd=ROOT)
+
+
+def test_cli_run_check_and_errors(tmp_path, fmus):
+    import fmpy.util
+    pent = str(ROOT / "scenarios" / "billiard_pentagon.toml")
+    out = tmp_path / "pent.csv"
+    p = cli("run", pent, "--csv", str(out), "--plot", str(tmp_path / "plots"), "--set", "controller.alpha=6")
+    assert p.returncode == 0, p.stderr
+    data = fmpy.util.read_csv(str(out))
+    assert data.dtype.names[0] == "time" and "plant.x" in data.dtype.names and "controller.error" in data.dtype.names
+    assert (tmp_path / "plots" / "billiard_pentagon_xy.png").stat().st_size > 10_000
+    assert cli("check", pent).returncode == 0
+    failing = tmp_path / "coarse.toml"
+    failing.write_text((ROOT / "scenarios" / "billiard_pentagon.toml").read_text().replace("step = 1e-3", "step = 1e-2"))
+    p = cli("check", str(failing), "--no-event-location")
+    assert p.returncode == 1 and "FAIL" in p.stdout
+    p = cli("check", pent, "--set", "plant.ee=1")
+    assert p.returncode == 2 and "no parameter or input 'ee'" in p.stderr and "Traceback" not in p.stderr
+    p = cli("run", str(tmp_path / "none.toml"))
+    assert p.returncode == 2 and "no such scenario file" in p.stderr and "Traceback" not in p.stderr
+    p = cli("list")
+    assert p.returncode == 0 and "billiard_pentagon.toml" in p.stdout and "PolygonPD" in p.stdout
