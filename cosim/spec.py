@@ -166,8 +166,9 @@ def load_spec(path: str | Path) -> Spec:
             variables.append(_user_variable(u, "input", f"inputs[{i}]", path))
         for i, o in enumerate(data.get("outputs", [])):
             variables.append(_user_variable(o, "output", f"outputs[{i}]", path))
-        variables.append(Variable(name="next_event_time", type="Real", causality="output", variability="discrete",
-                                  unit="s", description="time of the controller's next time event (+inf if none)"))
+        if kind == "controller":
+            variables.append(Variable(name="next_event_time", type="Real", causality="output", variability="discrete",
+                                      unit="s", description="time of the controller's next time event (+inf if none)"))
         return _number(spec, variables, path)
 
     for i, p in enumerate(data.get("parameters", [])):

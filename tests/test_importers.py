@@ -139,6 +139,9 @@ def test_fmpy_simulate_cli(fmus, tmp_path):
         assert set(header[1:]) == outputs, f"{name}: CSV columns {header[1:]} != outputs {sorted(outputs)}"
         assert REQUIRED_OUTPUTS.get(name, set()) <= outputs, f"{name}: missing {REQUIRED_OUTPUTS[name] - outputs}"
         for c, x in col.items():
+            if c == "next_event_time":          # +inf says: no time event ahead
+                assert np.all(~np.isnan(x)), f"{name}.{c}: NaN in the CSV"
+                continue
             assert np.all(np.isfinite(x)), f"{name}.{c}: non-finite values in the CSV"
         ex = md.defaultExperiment
         start, stop, step = float(ex.startTime), float(ex.stopTime), float(ex.stepSize)
