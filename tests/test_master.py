@@ -1,5 +1,6 @@
 """The master on small scenarios with closed forms: exact polynomial inputs, time events,
 foreign FMUs located by bracketing, evaluation order, and the errors of bad scenario files."""
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -202,6 +203,7 @@ def test_cli_run_check_and_errors(tmp_path, fmus):
     assert data.dtype.names[0] == "time" and "plant.x" in data.dtype.names and "controller.error" in data.dtype.names
     assert (tmp_path / "plots" / "billiard_pentagon_xy.png").stat().st_size > 10_000
     assert cli("check", pent).returncode == 0
+    shutil.copytree(ROOT / "scenarios" / "reference", tmp_path / "reference")
     failing = tmp_path / "coarse.toml"
     failing.write_text((ROOT / "scenarios" / "billiard_pentagon.toml").read_text().replace("step = 1e-3", "step = 1e-2"))
     p = cli("check", str(failing), "--no-event-location")
