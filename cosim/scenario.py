@@ -5,7 +5,13 @@ figure). Layout::
 
     [scenario]      title, paper, equations, figure, description
     [time]          start, stop, step                       (seconds)
-    [events]        locate, time_events, coincidence, min_interval, indicators
+    [events]        locate (true, false, or the components whose events are located),
+                    time_events, coincidence (an event this close to a time event is the same
+                    event point), min_interval (events of a component closer than this to its
+                    previous located one are stepped over: an accumulation of impacts is then
+                    located at its first impact and where the contact closes, not at each),
+                    indicators ({component = {output = direction}} for foreign FMUs),
+                    forward_derivatives
     [components.NAME]   fmu = "ModelName" | block = "path/file.py:Class", parameters = {...}
     connections = ["plant.x -> controller.x", ...]
     [record]        signals = ["component.variable", ...]
@@ -135,7 +141,9 @@ class Scenario:
             raise ScenarioError(f"{p}: time.step = {self.step} must be > 0")
         ev = data.get("events", {})
         _keys(ev, EVENT_KEYS, "events", p)
-        self.locate_events = bool(_typed(ev, "locate", (bool,), "events", p, True))
+        locate = _typed(ev, "locate", (bool, list), "events", p, True)
+        self.locate_events = bool(locate)
+        self.locate_components = set(locate) if isinstance(locate, list) else None
         if locate_events is not None:
             self.locate_events = locate_events
         self.time_events = bool(_typed(ev, "time_events", (bool,), "events", p, True))
@@ -240,7 +248,13 @@ class Scenario:
     def master(self, pool: dict | None = None) -> Master:
         comps = self.components(pool)
         try:
+            if self.locate_components is not None:
+                unknown = self.locate_components - set(comps)
+                if unknown:
+                    raise ConfigError(f"events.locate names no component {', '.join(sorted(unknown))} "
+                                      f"(components: {', '.join(comps)})")
             return Master(comps, self.connections, self.step, record=self.signals, locate_events=self.locate_events,
+                          locate=self.locate_components,
                           time_events=self.time_events, min_event_interval=self.min_interval,
                           coincidence_tol=self.coincidence, forward_derivatives=self.forward_derivatives)
         except ConfigError as err:
