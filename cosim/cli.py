@@ -227,7 +227,7 @@ def cmd_demo(args) -> int:
              "|---|---|---|---|---|---|---|---|---|"]
     from .build import model_dirs
     from .spec import load_spec
-    product = {load_spec(d / "model.toml").model_name for d in model_dirs(ROOT / "plant_src", ROOT / "controllers")}
+    product = {load_spec(d / "model.toml").model_name for d in model_dirs(ROOT / "plant_src")}
     for path in plants:
         if path.stem not in product:
             continue

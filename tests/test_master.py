@@ -241,3 +241,13 @@ def test_accumulation_policy_locates_the_first_impacts_not_each(tmp_path, fmus):
     assert len(located(every)) == 52
     assert 5 < len(located(sparse)) < 30 and sparse.rollbacks < every.rollbacks
     assert abs(located(sparse)[0] - np.sqrt(2 / G)) < 1e-12
+
+
+def test_cli_demo_writes_plots_csv_and_a_summary(tmp_path, fmus):
+    p = cli("demo", "--out", str(tmp_path))
+    assert p.returncode == 0, p.stderr
+    summary = (tmp_path / "summary.md").read_text()
+    assert "| BouncingBall |" in summary and "| CircleBilliard |" in summary
+    assert summary.count("PASS") >= 10 and "FAIL" not in summary
+    for f in ("BouncingBall.png", "CircleBilliard.csv", "billiard_pentagon_xy.png", "billiard_pentagon.csv"):
+        assert (tmp_path / f).stat().st_size > 1000, f
