@@ -27,7 +27,8 @@ test: fmus
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests"; fi; exit $$rc
 
 bench: fmus
-	$(PY) benchmarks/bench_plants.py
+	$(PY) benchmarks/bench_plants.py --no-build
+	$(PY) benchmarks/bench_master.py
 
 clean:
 	rm -rf build out fmus/*.fmu .pytest_cache
