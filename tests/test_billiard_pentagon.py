@@ -96,3 +96,17 @@ def test_energy_jumps_only_by_the_control_work():
     pre, post = r["plant.energy"][idx], r["plant.energy"][idx + 1]
     assert np.all(r.time[idx] == r.time[idx + 1])
     np.testing.assert_allclose(pre, post, rtol=1e-12, atol=1e-14)
+
+
+def test_impact_and_time_event_at_an_integer_are_one_event_point():
+    """Once converged, the body hits the circle within 1e-9 s of the integer where q_d' jumps:
+    the master makes them one event point, so the controller sees the post-impact state and the
+    new desired velocity at once (two samples at t = k: before and after, nothing between)."""
+    _, r = run(None, 1e-3)
+    for k in range(5, 10):
+        at_k = [(c, kind) for t, c, kind in r.events if abs(t - k) < 1e-9]
+        assert sorted(at_k) == [("controller", "time"), ("plant", "impact")], (k, at_k)
+        rows = np.flatnonzero(r.time == float(k))
+        assert list(r.side[rows]) == [-1, 1]
+        # after the event point the controller's error is at round-off: it saw both together
+        assert r["controller.error"][rows[1]] < 1e-12
