@@ -108,6 +108,8 @@ def generate_header(spec: Spec, guid: str) -> str:
                   "typedef struct { int unused; } ControllerState;", "#define MODEL_STATE_TYPE ControllerState",
                   "", "#endif", ""]
         return "\n".join(lines)
+    lines += ["", f"#define HAS_PLANT_OUTPUTS {1 if spec.plant_outputs else 0}",
+              f"#define HAS_PLANT_CHECK {1 if spec.plant_check else 0}"]
     lines += ["", "/* variables the kernel reads and writes */",
               f"#define R_RTOL V_rtol", f"#define R_ATOL V_atol", f"#define R_GAP_TOL V_gap_tol",
               f"#define R_ZENO_GAP V_zeno_gap", f"#define R_T_EVENT V_t_event", f"#define R_T_STEP_EVENT V_t_step_event",

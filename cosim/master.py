@@ -290,6 +290,8 @@ class Master:
                     times.append(t)
                     rows.append(self._row(pre=True))
                     sides.append(-1)
+                # the blocks react to the post-event outputs, and their reaction reaches the others
+                self.exchange()
                 for c in comps:
                     if hasattr(c, "on_event"):
                         c.on_event(t, here)

@@ -59,6 +59,8 @@ class Spec:
     experiment: dict
     coordinates: list[dict]
     contacts: list[dict]
+    plant_outputs: int = 0       # the plant's own [[outputs]]: model.c defines plant_outputs()
+    plant_check: bool = False    # check = true: model.c defines plant_check()
     variables: list[Variable] = field(default_factory=list)
 
     def var(self, name: str) -> Variable:
@@ -135,7 +137,7 @@ def load_spec(path: str | Path) -> Spec:
     except tomllib.TOMLDecodeError as err:
         raise SpecError(f"{path}: not valid TOML: {err}") from None
     _check_keys(data, {"model_name", "description", "kind", "experiment", "coordinates", "contacts",
-                       "parameters", "inputs", "outputs"}, "", path)
+                       "parameters", "inputs", "outputs", "check"}, "", path)
     model_name = _need(data, "model_name", "the spec", path)
     if not _NAME.match(model_name):
         raise SpecError(f"{path}: model_name = {model_name!r} must be a C identifier")
@@ -157,7 +159,8 @@ def load_spec(path: str | Path) -> Spec:
     if direct and (coords or contacts):
         raise SpecError(f"{path}: a controller has no [[coordinates]] or [[contacts]] (they belong to plants)")
     spec = Spec(path=path, model_name=model_name, description=data.get("description", ""), kind=kind,
-                experiment=experiment, coordinates=coords, contacts=contacts)
+                experiment=experiment, coordinates=coords, contacts=contacts,
+                plant_outputs=len(data.get("outputs", [])), plant_check=bool(data.get("check", False)))
     variables: list[Variable] = []
     if direct:
         for i, p in enumerate(data.get("parameters", [])):

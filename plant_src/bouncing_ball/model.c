@@ -21,8 +21,3 @@ void plant_gaps(const double *p, const double *q, const double *v, double *f, do
 void plant_outputs(double *r, const double *q, const double *v) {
     r[V_energy] = 0.5 * r[V_m] * v[0] * v[0] + r[V_m] * r[V_g] * q[0];
 }
-
-int plant_check(const double *p, Message *err) {
-    (void)p; (void)err;
-    return 0;
-}

@@ -25,8 +25,3 @@ void plant_outputs(double *r, const double *q, const double *v) {
     r[V_energy] = 0.5 * r[V_m] * (v[0] * v[0] + v[1] * v[1]);
     r[V_angular_momentum] = r[V_m] * (q[0] * v[1] - q[1] * v[0]);
 }
-
-int plant_check(const double *p, Message *err) {
-    (void)p; (void)err;
-    return 0;
-}

@@ -561,7 +561,9 @@ int model_do_step(FmuState *s, double t_end, Message *err) {
 int model_initialize(FmuState *s, Message *err) {
     MechState *m = &s->model;
     memset(m, 0, sizeof *m);
+#if HAS_PLANT_CHECK
     if (plant_check(s->r, err)) return 0;
+#endif
     for (int i = 0; i < NQ; i++) {
         m->q[i] = PAR(IDX_Q0[i]);
         m->v[i] = PAR(IDX_V0[i]);
@@ -615,7 +617,9 @@ void model_outputs(FmuState *s) {
     s->z[Z_IMPACTS] = m->impacts;
     s->z[Z_EVENT_KIND] = m->event_kind;
     s->z[Z_STEP_EVENTS] = m->step_events;
+#if HAS_PLANT_OUTPUTS
     plant_outputs(s->r, m->q, m->v);
+#endif
 }
 
 int model_output_derivative(FmuState *s, int idx, double *value) {

@@ -17,9 +17,13 @@ void plant_mass(const double *p, const double *q, double *M);
 void plant_forces(const double *p, double t, const double *q, const double *v, const double *u, double *F);
 /* gaps f (NC), Jacobian W = df/dq (NC x NQ), and (dW/dt) v (NC) */
 void plant_gaps(const double *p, const double *q, const double *v, double *f, double *W, double *Wdot_v);
-/* plant-specific outputs written into r (may be empty) */
+#if HAS_PLANT_OUTPUTS
+/* the plant's own outputs (its spec's [[outputs]]) written into r */
 void plant_outputs(double *r, const double *q, const double *v);
-/* plant-specific parameter checks beyond the spec's ranges: 0, or nonzero with a sentence */
+#endif
+#if HAS_PLANT_CHECK
+/* checks beyond the spec's ranges (spec: check = true): 0, or nonzero with a sentence */
 int plant_check(const double *p, Message *err);
+#endif
 
 #endif

@@ -37,12 +37,3 @@ void plant_gaps(const double *p, const double *q, const double *v, double *f, do
         Wdot_v[j] = 0.0;
     }
 }
-
-void plant_outputs(double *r, const double *q, const double *v) {
-    (void)r; (void)q; (void)v;
-}
-
-int plant_check(const double *p, Message *err) {
-    (void)p; (void)err;
-    return 0;
-}
