@@ -278,11 +278,13 @@ class Master:
                     c.free_state(saved[c.name])
             t = t_next
             stepped = [(c.name, kind, te, end) for c in comps for kind, te, end in c.step_events(self.coincidence_tol)]
-            events += [(te, name, kind) for name, kind, te, end in stepped if not end]   # logged only
-            found = [(name, kind, te) for name, kind, te, end in stepped if end] + [(name, "time", t) for name in timed]
+            for name, _, _, end in stepped:
+                if end:
+                    last_located[name] = t
+            # events inside the step that were not located (policy, or location off) reach the
+            # blocks here, late: a fixed-grid run behaves as a sampled controller would
+            found = [(name, kind, te) for name, kind, te, _ in stepped] + [(name, "time", t) for name in timed]
             here = [(name, kind) for name, kind, _ in found]
-            for name, _, _ in found:
-                last_located[name] = t
             if here:
                 # logged at their own time: an impact coinciding with a time event may precede it a little
                 events += [(te, name, kind) for name, kind, te in found]

@@ -16,7 +16,7 @@ figure). Layout::
     connections = ["plant.x -> controller.x", ...]
     [record]        signals = ["component.variable", ...]
     [[plots]]       file, title, x ("time" or a signal), y = [signals], styles, labels
-    [[checks]]      name, kind (bound | impact_times | events | conservation | reference), ...
+    [[checks]]      name, kind (bound | impact_times | at_impacts | events | conservation | reference), ...
     [variants.NAME] tables that replace or extend the above: `cosim run --variant NAME`
 
 Every error names the file, the key and what would be valid.
@@ -47,8 +47,9 @@ EVENT_KEYS = {"locate", "time_events", "coincidence", "min_interval", "indicator
 COMPONENT_KEYS = {"fmu", "block", "parameters"}
 PLOT_KEYS = {"file", "title", "x", "y", "styles", "labels", "xlabel", "ylabel", "equal", "circle"}
 CHECK_KEYS = {
-    "bound": {"signal", "after", "before", "min", "max", "abs"},
-    "impact_times": {"component", "from_impact", "rule", "tol", "count", "min_count", "times"},
+    "bound": {"signal", "after", "before", "min", "max", "abs", "between_events"},
+    "impact_times": {"component", "from_impact", "rule", "tol", "count", "min_count", "times", "interval"},
+    "at_impacts": {"signal", "component", "from_impact", "value", "tol"},
     "events": {"component", "event", "min", "max", "after", "before"},
     "conservation": {"signal", "after", "before", "rtol"},
     "reference": {"file", "signals", "tol", "time_tol", "after", "before"},
@@ -298,7 +299,7 @@ def _check(path, i, ch, result: Result) -> CheckResult:
     post = result.side != -1 if result.side is not None else None
     if kind == "bound":
         y = _signal(path, where, result, ch["signal"])
-        m = _window(ch, result, post)
+        m = _window(ch, result, result.side == 0 if ch.get("between_events") else post)
         if not m.any():
             return CheckResult(name, False, "no sample in the window")
         y = np.abs(y[m]) if ch.get("abs", False) else y[m]
@@ -333,7 +334,27 @@ def _check(path, i, ch, result: Result) -> CheckResult:
             dev = np.abs(times[:n] - exp[:n]).max() if n else math.inf
             ok &= n == len(exp) and bool(dev <= tol)
             parts.append(f"max deviation {dev:.3e} from {len(exp)} given times (tol {tol:g})")
+        if "interval" in ch:
+            gaps = np.diff(sel)
+            dev = np.abs(gaps - ch["interval"]).max() if len(gaps) else math.inf
+            ok &= bool(dev <= tol)
+            parts.append(f"max deviation of the intervals from impact {k0 + 1} on from {ch['interval']:g}: {dev:.3e} (tol {tol:g})")
         return CheckResult(name, bool(ok), ", ".join(parts))
+    if kind == "at_impacts":
+        comp = ch.get("component", ch["signal"].split(".")[0])
+        times = [t for t, c, k in result.events if c == comp and k == "impact"][int(ch.get("from_impact", 1)) - 1:]
+        y = _signal(path, where, result, ch["signal"])
+        vals = []
+        for te in times:     # the post-event sample at the event point (the last sample at that time)
+            rows = np.flatnonzero(np.abs(result.time - te) <= 1e-9 * max(1.0, abs(te)))
+            if len(rows):
+                vals.append(y[rows[-1]])
+        if not vals:
+            return CheckResult(name, False, "no located impact")
+        dev = float(np.max(np.abs(np.array(vals) - ch["value"])))
+        tol = float(ch.get("tol", 1e-9))
+        return CheckResult(name, dev <= tol, f"{len(vals)} impacts, max |{ch['signal']} - {ch['value']:g}| = {dev:.3e} "
+                                            f"(tol {tol:g})")
     if kind == "events":
         sel = [e for e in result.events if ("component" not in ch or e[1] == ch["component"])
                and ("event" not in ch or e[2] == ch["event"]) and e[0] >= ch.get("after", -math.inf)
