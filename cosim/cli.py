@@ -24,7 +24,7 @@ from .spec import SpecError
 
 FMU_DIR = ROOT / "fmus"
 SCENARIO_DIR = ROOT / "scenarios"
-FLAGSHIP = ["billiard_pentagon.toml"]
+FLAGSHIP = ["billiard_pentagon.toml", "juggler1d_deadbeat.toml"]
 
 
 class Progress:
