@@ -1,0 +1,51 @@
+/* Juggler2D mechanics (model.toml): q = (x, y, theta, Y), M = diag(m1, m1, I2, m2). */
+#include <math.h>
+#include "plant.h"
+
+void plant_mass(const double *p, const double *q, double *M) {
+    (void)q;
+    for (int i = 0; i < 16; i++) M[i] = 0.0;
+    M[0] = p[V_m1];
+    M[5] = p[V_m1];
+    M[10] = p[V_I2];
+    M[15] = p[V_lock_Y] > 0.5 ? 1.0 : p[V_m2];
+}
+
+void plant_forces(const double *p, double t, const double *q, const double *v, const double *u, double *F) {
+    (void)t; (void)q; (void)v;
+    int locked = p[V_lock_Y] > 0.5;
+    F[0] = 0.0;
+    F[1] = -p[V_m1] * p[V_g];
+    F[2] = u[U_u1];
+    F[3] = locked ? 0.0 : u[U_u2];
+}
+
+/* h = (y - Y) cos(phi) - x sin(phi), phi = theta +- alpha; a locked Y takes no contact force */
+void plant_gaps(const double *p, const double *q, const double *v, double *f, double *W, double *Wdot_v) {
+    int locked = p[V_lock_Y] > 0.5;
+    double dy = q[1] - q[3], dvy = v[1] - v[3], w = v[2];
+    for (int j = 0; j < 2; j++) {
+        double phi = q[2] + (j == 0 ? p[V_alpha] : -p[V_alpha]), c = cos(phi), s = sin(phi);
+        double *Wj = &W[4 * j];
+        f[j] = dy * c - q[0] * s;
+        Wj[0] = -s;
+        Wj[1] = c;
+        Wj[2] = -dy * s - q[0] * c;
+        Wj[3] = locked ? 0.0 : -c;
+        Wdot_v[j] = -2.0 * w * (dvy * s + v[0] * c) + w * w * (q[0] * s - dy * c);
+    }
+    if (p[V_alpha] == 0.0) {
+        /* a flat bar: the second face is the first one; it is switched off (a far gap, no normal) */
+        f[1] = 1e9;
+        for (int k = 0; k < 4; k++) W[4 + k] = 0.0;
+        Wdot_v[1] = 0.0;
+    }
+}
+
+int plant_check(const double *p, Message *err) {
+    if (p[V_lock_Y] != 0.0 && p[V_lock_Y] != 1.0) {
+        message_set(err, "'lock_Y' = %g must be 0 (Y moves) or 1 (Y is held)", p[V_lock_Y]);
+        return 1;
+    }
+    return 0;
+}
