@@ -1,0 +1,87 @@
+"""Impact Poincare maps of juggling systems (brogliato-zavalario-2000-juggling-control.txt).
+
+- :func:`restitution_matrix`: Newton's law on one face in the kinetic metric (the corrected
+  eq. 10), q'+ = E q'-, E = I - (1+e) M^-1 grad_h grad_h^T / (grad_h^T M^-1 grad_h).
+- :func:`juggler2d_restitution`: E of the two DOF juggler with alpha = 0 and Y locked, in the
+  coordinates (x, y, theta); at the origin E = diag(1, -e, 1) (text after eq. 34).
+- :func:`juggler2d_flight_time` and :func:`juggler2d_map`: the partial impact Poincare map,
+  eqs. (32)-(34): from the ball's pre-impact velocity at impact k, the bar's angular velocity
+  theta'(k) (the fictitious input) and the abscissa x*(k+1) of the next impact, the flight time
+  Delta_k* (33) and the ball's pre-impact velocity at impact k+1 (34).
+- :func:`lemma3_matrices`: A* and B* of Lemma 3, eq. (36) (with the corrected B*, in M1^-1), and
+  :func:`controllable`, the rank test of the pair (A*, B*) with python-control.
+- :func:`juggler1d_map`: eq. (29), the 1-DOF juggler's map, which eq. (36) reduces to.
+"""
+from __future__ import annotations
+
+import math
+
+import control
+import numpy as np
+
+
+def restitution_matrix(M, grad_h, e: float) -> np.ndarray:
+    """E with q'+ = E q'- for an impact on the face with gradient grad_h (Newton's law)."""
+    M = np.atleast_2d(np.asarray(M, dtype=float))
+    w = np.asarray(grad_h, dtype=float).reshape(-1)
+    Minv_w = np.linalg.solve(M, w)
+    return np.eye(len(w)) - (1 + e) * np.outer(Minv_w, w) / (w @ Minv_w)
+
+
+def juggler2d_gradient(x: float, y: float, theta: float, Y: float = 0.0, alpha: float = 0.0) -> np.ndarray:
+    """grad of h = (y - Y) cos(theta + alpha) - x sin(theta + alpha) in (x, y, theta), eq. (9)."""
+    phi = theta + alpha
+    return np.array([-math.sin(phi), math.cos(phi), -(y - Y) * math.sin(phi) - x * math.cos(phi)])
+
+
+def juggler2d_restitution(x, y, theta, m1, I2, e, Y=0.0, alpha=0.0) -> np.ndarray:
+    """E of the two DOF juggler with Y locked, coordinates (x, y, theta)."""
+    return restitution_matrix(np.diag([m1, m1, I2]), juggler2d_gradient(x, y, theta, Y, alpha), e)
+
+
+def bar_angle(x: float, y: float, Y: float = 0.0) -> float:
+    """The angle theta of the flat bar through (0, Y) that passes through (x, y): h = 0 in (9)."""
+    return math.atan2(y - Y, x) if x >= 0 else math.atan2(-(y - Y), -x)
+
+
+def juggler2d_post_impact(ball_pre, theta_dot, x, y, m1, I2, e, Y=0.0):
+    """The ball's and the bar's velocities after the impact at (x, y) on the flat bar."""
+    E = juggler2d_restitution(x, y, bar_angle(x, y, Y), m1, I2, e, Y)
+    return E @ np.array([ball_pre[0], ball_pre[1], theta_dot])
+
+
+def juggler2d_flight_time(ball_post, x: float, x_next: float) -> float:
+    """Delta_k* of eq. (33): the time the ball takes to reach the abscissa x*(k+1)."""
+    return (x_next - x) / ball_post[0]
+
+
+def juggler2d_map(ball_pre, theta_dot, x, y, x_next, m1, I2, e, g=9.81, Y=0.0):
+    """Eq. (34): (x'(k+1), y'(k+1)) before impact k+1, y(k+1) and Delta_k*."""
+    post = juggler2d_post_impact(ball_pre, theta_dot, x, y, m1, I2, e, Y)
+    d = juggler2d_flight_time(post, x, x_next)
+    return np.array([post[0], post[1] - g * d]), y + post[1] * d - g * d * d / 2, d
+
+
+def lemma3_matrices(M1, M2, grad1, grad2, e: float) -> tuple[np.ndarray, np.ndarray]:
+    """A* = I - (1+e) curlyM1, B* = -(1+e) M1^-1 grad1 Mbar grad2^T of Lemma 3, eq. (36), with
+    curlyM1 = M1^-1 grad1 Mbar grad1^T and Mbar = ((grad1^T M1^-1 grad1) + (grad2^T M2^-1 grad2))^-1."""
+    M1, M2 = np.atleast_2d(M1).astype(float), np.atleast_2d(M2).astype(float)
+    g1 = np.asarray(grad1, dtype=float).reshape(M1.shape[0], -1)
+    g2 = np.asarray(grad2, dtype=float).reshape(M2.shape[0], -1)
+    Mbar = np.linalg.inv(g1.T @ np.linalg.solve(M1, g1) + g2.T @ np.linalg.solve(M2, g2))
+    curly = np.linalg.solve(M1, g1) @ Mbar @ g1.T
+    A = np.eye(M1.shape[0]) - (1 + e) * curly
+    B = -(1 + e) * np.linalg.solve(M1, g1 @ Mbar @ g2.T)
+    return A, B
+
+
+def controllable(A, B) -> tuple[bool, int]:
+    """Kalman's rank test of (A, B) (python-control's ctrb): (controllable, rank)."""
+    rank = int(np.linalg.matrix_rank(control.ctrb(np.atleast_2d(A), np.atleast_2d(B))))
+    return rank == np.atleast_2d(A).shape[0], rank
+
+
+def juggler1d_map(v1_pre, v2_pre, m1, m2, e):
+    """Eq. (29), second line at an impact: y1'(t_k+) = (m-e)/(1+m) y1'- + (1+e)/(1+m) y2'-."""
+    m = m1 / m2
+    return (m - e) / (1 + m) * v1_pre + (1 + e) / (1 + m) * v2_pre

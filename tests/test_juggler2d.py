@@ -1,0 +1,117 @@
+"""The two DOF juggler and the kangaroo (brogliato-zavalario 2000, eqs. 5-10, 32-36, 40) against
+cosim.analysis: restitution matrix, partial impact Poincare map, Lemma 3, vertex impacts."""
+import numpy as np
+import pytest
+
+from cosim import analysis
+from cosim.master import simulate_plant
+
+G, M1, I2 = 9.81, 0.1, 1.0
+
+
+@pytest.fixture
+def juggler(open_fmu):
+    return open_fmu("Juggler2D")
+
+
+def test_restitution_matrix_at_the_origin_is_diag_1_minus_e_1():
+    for e in (0.0, 0.4, 1.0):
+        E = analysis.juggler2d_restitution(0.0, 0.0, 0.0, M1, I2, e)
+        np.testing.assert_allclose(E, np.diag([1.0, -e, 1.0]), atol=1e-15)
+
+
+def test_at_the_pivot_the_bars_rotation_does_not_reach_the_ball(juggler):
+    for theta in (0.0, 0.3, -0.2):
+        E = analysis.juggler2d_restitution(0.0, 0.0, theta, M1, I2, 0.7)
+        np.testing.assert_allclose(E[:2, 2], 0.0, atol=1e-15)
+    posts, t1, theta_hit = [], np.sqrt(2 / G), 0.15
+    for omega0 in (0.0, 0.5, -1.3):        # the ball falls on the pivot of a bar spinning at omega0,
+        juggler.initialize(parameters={    # started so that it is at theta_hit when the ball arrives
+            "x0": 0.0, "y0": 1.0, "omega0": omega0, "theta0": theta_hit - omega0 * t1, "e": 0.7})
+        r = simulate_plant(juggler, 0.5, 0.05)
+        i = np.searchsorted(r.time, r.impact_times()[0])
+        posts.append((r["vx"][i], r["vy"][i]))
+    np.testing.assert_allclose(posts, [posts[0]] * 3, atol=1e-12)
+    # the ball alone bounces off the tilted bar: v+ = v- - (1 + e) (v-.n) n
+    n = np.array([-np.sin(theta_hit), np.cos(theta_hit)])
+    v_pre = np.array([0.0, -G * t1])
+    np.testing.assert_allclose(posts[0], v_pre - 1.7 * (v_pre @ n) * n, atol=1e-12)
+
+
+def test_one_flight_and_one_impact_of_map_34_equal_the_fmu(juggler):
+    """The bar turns freely (u1 = 0); the ball strikes it twice. From the state at the first impact
+    and the abscissa of the second, map (34) predicts the second impact: as the FMU does."""
+    juggler.initialize(parameters={"x0": 0.3, "y0": 1.0, "vx0": 0.2, "theta0": 0.1, "omega0": 0.3,
+                                   "e": 0.8, "m1": M1, "I2": I2})
+    r = simulate_plant(juggler, 2.0, 0.05)
+    t = r.impact_times()
+    assert len(t) >= 2
+    k, k1 = (np.flatnonzero(r.time == x)[-1] for x in t[:2])
+    pre = (r["vx_pre"][k], r["vy_pre"][k])
+    v_next, y_next, d = analysis.juggler2d_map(pre, r["omega_pre"][k], r["x"][k], r["y"][k], r["x"][k1],
+                                               M1, I2, 0.8)
+    assert abs(d - (t[1] - t[0])) < 1e-9
+    assert abs(y_next - r["y"][k1]) < 1e-9
+    np.testing.assert_allclose(v_next, (r["vx_pre"][k1], r["vy_pre"][k1]), atol=1e-9)
+    # and theta(k) is the bar's angle through the impact point, eq. (9)
+    assert abs(analysis.bar_angle(r["x"][k], r["y"][k]) - r["theta"][k]) < 1e-9
+
+
+def test_lemma3_reduces_to_the_one_dof_map_29():
+    for m1, m2, e in ((0.1, 1.0, 0.8), (0.5, 0.3, 0.0), (2.0, 1.0, 1.0)):
+        A, B = analysis.lemma3_matrices([[m1]], [[m2]], [1.0], [-1.0], e)
+        v1, v2 = -3.1, 0.7
+        assert abs((A @ [v1] + B @ [v2])[0] - analysis.juggler1d_map(v1, v2, m1, m2, e)) < 1e-15
+        assert analysis.controllable(A, B) == (True, 1)
+
+
+def test_lemma3_on_the_two_dof_juggler():
+    """alpha = 0, Y locked: q1 = (x, y), q2 = theta. With one face and M1 = m1 I, B* and A* B*
+    both lie along the face's normal, so (A*, B*) has rank 1 < n1 = 2 wherever the impact is: the
+    sufficient criterion of Lemma 3 does not hold for the two DOF juggler with alpha = 0, as the
+    paper says after Lemma 3; at the pivot B* = 0 (theta' does not reach the ball)."""
+    for x, theta in ((0.3, 0.0), (0.3, 0.2), (-0.5, -0.4)):
+        grad = analysis.juggler2d_gradient(x, x * np.tan(theta), theta)
+        A, B = analysis.lemma3_matrices(np.diag([M1, M1]), [[I2]], grad[:2], grad[2:], 0.8)
+        assert np.linalg.matrix_rank(B) == 1
+        assert analysis.controllable(A, B) == (False, 1)
+        assert abs(B[0, 0] * grad[1] - B[1, 0] * grad[0]) < 1e-14     # B* parallel to the normal
+    grad = analysis.juggler2d_gradient(0.0, 0.0, 0.2)
+    _, B = analysis.lemma3_matrices(np.diag([M1, M1]), [[I2]], grad[:2], grad[2:], 0.8)
+    np.testing.assert_allclose(B, 0.0, atol=1e-15)
+
+
+@pytest.mark.parametrize("omega0, e", [(0.0, 0.5), (0.4, 0.5), (-0.7, 0.9), (0.4, 0.0)])
+def test_vertex_impact_solves_the_two_contact_lcp(juggler, omega0, e):
+    """A ball falling on the wedge's vertex strikes both faces at once; the kernel's LCP must give
+    0 <= P _|_ W q'+ + e W q'- >= 0 and lose -1/2 (1-e)/(1+e) dq^T M dq of kinetic energy."""
+    alpha = 0.3
+    juggler.initialize(parameters={"x0": 0.0, "y0": 1.0, "alpha": alpha, "omega0": omega0, "e": e,
+                                   "m1": M1, "I2": I2})
+    r = simulate_plant(juggler, 0.6, 0.05)
+    i = np.flatnonzero(r.time == r.impact_times()[0])[-1]
+    names = ("vx", "vy", "omega")
+    pre = np.array([r[n + "_pre"][i] for n in names])
+    post = np.array([r[n][i] for n in names])
+    P = np.array([r["impulse_face1"][i], r["impulse_face2"][i]])
+    theta = r["theta"][i]
+    W = np.array([analysis.juggler2d_gradient(0.0, 0.0, theta, 0.0, a) for a in (alpha, -alpha)])
+    M = np.diag([M1, M1, I2])
+    np.testing.assert_allclose(M @ (post - pre), W.T @ P, atol=1e-12)
+    s = W @ post + e * (W @ pre)
+    assert np.all(P >= 0) and np.all(s >= -1e-12) and np.all(np.abs(P * s) < 1e-12)
+    dq = post - pre
+    dT = 0.5 * post @ M @ post - 0.5 * pre @ M @ pre
+    assert abs(dT + 0.5 * (1 - e) / (1 + e) * dq @ M @ dq) < 1e-12
+    if omega0 == 0.0:
+        assert abs(P[0] - P[1]) < 1e-12 and abs(post[0]) < 1e-12      # symmetric: straight up
+
+
+def test_kangaroo_keeps_its_horizontal_velocity_through_every_impact(open_fmu):
+    """The foot's contact is frictionless (eq. 40): no impact can change x'."""
+    k = open_fmu("Kangaroo")
+    k.initialize(parameters={"vx0": 0.5, "e": 0.5, "y0": 1.0, "theta10": -1.2})
+    r = simulate_plant(k, 3.0, 0.01)
+    assert r["impacts"][-1] >= 5
+    np.testing.assert_allclose(r["vx"], 0.5, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(r["x"], 0.5 * r.time, atol=1e-12)
