@@ -115,3 +115,18 @@ def test_kangaroo_keeps_its_horizontal_velocity_through_every_impact(open_fmu):
     assert r["impacts"][-1] >= 5
     np.testing.assert_allclose(r["vx"], 0.5, rtol=0, atol=1e-12)
     np.testing.assert_allclose(r["x"], 0.5 * r.time, atol=1e-12)
+
+
+def test_kangaroo_hop_scenario():
+    """scenarios/kangaroo_hop.toml: the swinging leg makes it hop (lift-offs, landings whose impacts
+    accumulate), and x' stays 0.5 m/s to 1e-14 through all of it."""
+    from cosim.build import ROOT
+    from cosim.scenario import Scenario
+    sc = Scenario(ROOT / "scenarios" / "kangaroo_hop.toml")
+    r = sc.run()
+    checks = sc.evaluate(r)
+    assert all(c.passed for c in checks), [str(c) for c in checks]
+    assert np.max(np.abs(r["plant.vx"] - 0.5)) < 1e-14
+    # the angular coordinate of eq. (40): theta3'' = l1 lambda cos(theta1) = 0 in flight
+    flight = (r["plant.on_ground"] == 0) & (r["plant.gap_ground"] > 1e-3)
+    assert flight.sum() > 50
