@@ -49,7 +49,7 @@ PLOT_KEYS = {"file", "title", "x", "y", "styles", "labels", "xlabel", "ylabel", 
 CHECK_KEYS = {
     "bound": {"signal", "after", "before", "min", "max", "abs", "between_events"},
     "impact_times": {"component", "from_impact", "rule", "tol", "count", "min_count", "times", "interval"},
-    "at_impacts": {"signal", "component", "from_impact", "value", "tol"},
+    "at_impacts": {"signal", "component", "from_impact", "value", "values", "tol"},
     "events": {"component", "event", "min", "max", "after", "before"},
     "conservation": {"signal", "after", "before", "rtol"},
     "reference": {"file", "signals", "tol", "time_tol", "after", "before"},
@@ -351,8 +351,14 @@ def _check(path, i, ch, result: Result) -> CheckResult:
                 vals.append(y[rows[-1]])
         if not vals:
             return CheckResult(name, False, "no located impact")
-        dev = float(np.max(np.abs(np.array(vals) - ch["value"])))
         tol = float(ch.get("tol", 1e-9))
+        if "values" in ch:       # one expected value per impact, and at least as many impacts
+            expected = np.asarray(ch["values"], dtype=float)
+            n = min(len(expected), len(vals))
+            dev = float(np.max(np.abs(np.array(vals[:n]) - expected[:n])))
+            return CheckResult(name, n == len(expected) and dev <= tol,
+                               f"{n} of {len(expected)} impacts, max deviation {dev:.3e} (tol {tol:g})")
+        dev = float(np.max(np.abs(np.array(vals) - ch["value"])))
         return CheckResult(name, dev <= tol, f"{len(vals)} impacts, max |{ch['signal']} - {ch['value']:g}| = {dev:.3e} "
                                             f"(tol {tol:g})")
     if kind == "events":

@@ -130,3 +130,25 @@ def test_kangaroo_hop_scenario():
     # the angular coordinate of eq. (40): theta3'' = l1 lambda cos(theta1) = 0 in flight
     flight = (r["plant.on_ground"] == 0) & (r["plant.gap_ground"] > 1e-3)
     assert flight.sum() > 50
+
+
+def test_juggling_through_target_points():
+    """scenarios/juggler2d_targets.toml: map (34) solved for theta'(k) at each impact, a cubic bar
+    motion, viability checked: the ball goes through each target point to 1e-6, with no
+    accidental impact, every planned flight viable."""
+    from cosim.build import ROOT
+    from cosim.scenario import Scenario
+    sc = Scenario(ROOT / "scenarios" / "juggler2d_targets.toml")
+    r = sc.run()
+    checks = sc.evaluate(r)
+    assert all(c.passed for c in checks), [str(c) for c in checks]
+    impacts = [t for t, c, k in r.events if k == "impact"]
+    assert len(impacts) == 11 and r["plant.impacts"][-1] == 11       # the first strike and ten targets
+    block = sc.data["components"]["controller"]["parameters"]
+    rows = [np.flatnonzero(r.time == t)[-1] for t in impacts[1:]]
+    tx = np.resize(block["targets_x"], 10)
+    ty = np.resize(block["targets_y"], 10)
+    np.testing.assert_allclose(r["plant.x"][rows], tx, atol=1e-6)
+    np.testing.assert_allclose(r["plant.y"][rows], ty, atol=1e-6)
+    # and at each impact the bar is where the plan put it: the angle through the target point
+    np.testing.assert_allclose(r["plant.theta"][rows], np.arctan(ty / tx), atol=1e-6)
