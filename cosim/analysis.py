@@ -11,6 +11,9 @@
 - :func:`lemma3_matrices`: A* and B* of Lemma 3, eq. (36) (with the corrected B*, in M1^-1), and
   :func:`controllable`, the rank test of the pair (A*, B*) with python-control.
 - :func:`juggler1d_map`: eq. (29), the 1-DOF juggler's map, which eq. (36) reduces to.
+- :func:`lemma7_robot_velocity`: eq. (45) (with its missing leading minus sign), the robot's
+  pre-impact velocity that gives the object a desired post-impact velocity; for the 1-DOF
+  juggler it is eq. (23).
 """
 from __future__ import annotations
 
@@ -65,14 +68,28 @@ def juggler2d_map(ball_pre, theta_dot, x, y, x_next, m1, I2, e, g=9.81, Y=0.0):
 def lemma3_matrices(M1, M2, grad1, grad2, e: float) -> tuple[np.ndarray, np.ndarray]:
     """A* = I - (1+e) curlyM1, B* = -(1+e) M1^-1 grad1 Mbar grad2^T of Lemma 3, eq. (36), with
     curlyM1 = M1^-1 grad1 Mbar grad1^T and Mbar = ((grad1^T M1^-1 grad1) + (grad2^T M2^-1 grad2))^-1."""
+    M1, g1, g2, Mbar, curly = _lemma3_parts(M1, M2, grad1, grad2)
+    A = np.eye(M1.shape[0]) - (1 + e) * curly
+    B = -(1 + e) * np.linalg.solve(M1, g1 @ Mbar @ g2.T)
+    return A, B
+
+
+def _lemma3_parts(M1, M2, grad1, grad2):
     M1, M2 = np.atleast_2d(M1).astype(float), np.atleast_2d(M2).astype(float)
     g1 = np.asarray(grad1, dtype=float).reshape(M1.shape[0], -1)
     g2 = np.asarray(grad2, dtype=float).reshape(M2.shape[0], -1)
     Mbar = np.linalg.inv(g1.T @ np.linalg.solve(M1, g1) + g2.T @ np.linalg.solve(M2, g2))
-    curly = np.linalg.solve(M1, g1) @ Mbar @ g1.T
-    A = np.eye(M1.shape[0]) - (1 + e) * curly
-    B = -(1 + e) * np.linalg.solve(M1, g1 @ Mbar @ g2.T)
-    return A, B
+    return M1, g1, g2, Mbar, np.linalg.solve(M1, g1) @ Mbar @ g1.T
+
+
+def lemma7_robot_velocity(M1, M2, grad1, grad2, e, q1_post_wanted, q1_pre):
+    """q2'*(t_k-) = -(grad1 Mbar grad2^T)^+ M1/(1+e) [q1'*(k) + ((1+e) curlyM1 - I) q1'(t_k-)],
+    eq. (45) with eta = 0: the robot velocity before the impact that makes the object leave it
+    with q1'*(k)."""
+    M1, g1, g2, Mbar, curly = _lemma3_parts(M1, M2, grad1, grad2)
+    coupling = g1 @ Mbar @ g2.T
+    rhs = M1 @ (np.atleast_1d(q1_post_wanted) + ((1 + e) * curly - np.eye(M1.shape[0])) @ np.atleast_1d(q1_pre)) / (1 + e)
+    return -np.linalg.pinv(coupling) @ rhs
 
 
 def controllable(A, B) -> tuple[bool, int]:

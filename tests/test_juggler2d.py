@@ -152,3 +152,43 @@ def test_juggling_through_target_points():
     np.testing.assert_allclose(r["plant.y"][rows], ty, atol=1e-6)
     # and at each impact the bar is where the plan put it: the angle through the target point
     np.testing.assert_allclose(r["plant.theta"][rows], np.arctan(ty / tx), atol=1e-6)
+
+
+def test_lemma7_reduces_to_eq_23_of_the_one_dof_juggler():
+    """Eq. (45) (minus sign restored) for q1 = y1, q2 = y2, h = y1 - y2 is the corrected eq. (23):
+    y2'* = (1+m)/(1+e) y1'* + (m-e)/(1+e) sqrt(y1'(t_k+)^2 - 2 g (y* - y(k))), m = m1/m2,
+    the square root being -y1'(t_{k+1}-); and it is what the dead-beat block plans."""
+    import importlib.util
+    from cosim.build import ROOT
+    spec = importlib.util.spec_from_file_location("deadbeat", ROOT / "controllers" / "juggler_deadbeat.py")
+    deadbeat = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(deadbeat)
+    for m1, m2, e in ((0.1, 1.0, 0.8), (0.5, 0.3, 0.0), (2.0, 1.0, 1.0)):
+        m = m1 / m2
+        v1_star, v1_pre = 2.0, -3.3
+        v2 = analysis.lemma7_robot_velocity([[m1]], [[m2]], [1.0], [-1.0], e, [v1_star], [v1_pre])[0]
+        assert abs(v2 - ((1 + m) / (1 + e) * v1_star + (m - e) / (1 + e) * (-v1_pre))) < 1e-13
+        # and the 1-DOF map (29) then gives back the wanted post-impact velocity
+        assert abs(analysis.juggler1d_map(v1_pre, v2, m1, m2, e) - v1_star) < 1e-13
+        # the block's y2'* for a flight arriving at -v1_pre = sqrt(v1+^2 - 2 g dy)
+        d, ys, v1s, v2s, A, B = deadbeat.deadbeat_plan(0.0, 4.0, 0.5, m1, m2, G, e, 1.0, v1_star, 0.05)
+        v_arrive = 4.0 - G * d
+        v2_45 = analysis.lemma7_robot_velocity([[m1]], [[m2]], [1.0], [-1.0], e, [v1s], [v_arrive])[0]
+        assert abs(v2s - v2_45) < 1e-12
+
+
+def test_ball_at_rest_on_a_tilted_bar_slides_without_chatter(open_fmu):
+    """A heavy bar (I2 = 1e8) held at theta = 0.2: the ball put at rest on it slides down along it
+    in persistent contact, frictionless: s(t) = s0 - g sin(theta) t^2 / 2 along the bar, no impact,
+    contact closed throughout, lambda = m1 g cos(theta)."""
+    j = open_fmu("Juggler2D")
+    th, s0 = 0.2, 0.4
+    j.initialize(parameters={"I2": 1e8, "theta0": th, "x0": s0 * np.cos(th), "y0": s0 * np.sin(th),
+                             "m1": M1, "e": 0.5})
+    r = simulate_plant(j, 0.5, 0.01)
+    assert r["impacts"][-1] == 0 and not r.events
+    assert np.all(r["closed_face1"] == 1)
+    s = r["x"] * np.cos(th) + r["y"] * np.sin(th)
+    np.testing.assert_allclose(s, s0 - G * np.sin(th) * r.time ** 2 / 2, atol=1e-6)
+    np.testing.assert_allclose(r["lambda_face1"], M1 * G * np.cos(th), rtol=1e-6)
+    assert np.max(np.abs(r["gap_face1"])) < 1e-12
