@@ -47,11 +47,15 @@ def plot(result: Result, path: str | Path, signals: list[str], title: str = "") 
 def plot_spec(result: Result, spec: dict, out_dir: str | Path) -> Path:
     """A scenario's ``[[plots]]`` entry: ``x = "time"`` and a list ``y`` of signals, or ``x`` and
     ``y`` lists of equal length for curves in a plane (the xy-plane of a billiard, say), with
-    ``styles``, ``labels``, ``title``, ``equal`` axes and a ``circle`` of given radius."""
+    ``styles``, ``labels``, ``title``, ``equal`` axes and a ``circle`` of given radius. With
+    ``impact_map = "component"``, each signal's post-impact value at impact k+1 against impact k
+    (the impact Poincare map, with its diagonal, where its fixed points lie)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    if spec.get("impact_map"):
+        return _impact_map(result, spec, out_dir, plt)
     ys = list(spec["y"])
     xs = spec.get("x", "time")
     xs = [xs] * len(ys) if isinstance(xs, str) else list(xs)
@@ -72,6 +76,32 @@ def plot_spec(result: Result, spec: dict, out_dir: str | Path) -> Path:
         ax.plot(spec["circle"] * np.cos(a), spec["circle"] * np.sin(a), color="0.6", lw=0.8)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="best")
+    if spec.get("title"):
+        ax.set_title(spec["title"], fontsize=10)
+    fig.tight_layout()
+    path = Path(out_dir) / spec["file"]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _impact_map(result: Result, spec: dict, out_dir, plt) -> Path:
+    comp = spec["impact_map"]
+    times = [t for t, c, k in result.events if c == comp and k == "impact"]
+    rows = [np.flatnonzero(result.time == t)[-1] for t in times]
+    fig, ax = plt.subplots(figsize=(5.5, 5.0))
+    lo, hi = np.inf, -np.inf
+    for name, lab in zip(spec["y"], spec.get("labels", spec["y"])):
+        v = result[name][rows]
+        ax.plot(v[:-1], v[1:], "o-", ms=4, lw=0.8, label=lab)
+        lo, hi = min(lo, v.min()), max(hi, v.max())
+    pad = 0.05 * (hi - lo + 1e-9)
+    ax.plot([lo - pad, hi + pad], [lo - pad, hi + pad], color="0.6", lw=0.8, label="fixed points")
+    ax.set_xlabel("at impact k")
+    ax.set_ylabel("at impact k + 1")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
     if spec.get("title"):
         ax.set_title(spec["title"], fontsize=10)
     fig.tight_layout()

@@ -45,7 +45,7 @@ SCENARIO_KEYS = {"title", "paper", "equations", "figure", "description"}
 TIME_KEYS = {"start", "stop", "step"}
 EVENT_KEYS = {"locate", "time_events", "coincidence", "min_interval", "indicators", "forward_derivatives"}
 COMPONENT_KEYS = {"fmu", "block", "parameters"}
-PLOT_KEYS = {"file", "title", "x", "y", "styles", "labels", "xlabel", "ylabel", "equal", "circle"}
+PLOT_KEYS = {"file", "title", "x", "y", "styles", "labels", "xlabel", "ylabel", "equal", "circle", "impact_map"}
 CHECK_KEYS = {
     "bound": {"signal", "after", "before", "min", "max", "abs", "between_events"},
     "impact_times": {"component", "from_impact", "rule", "tol", "count", "min_count", "times", "interval"},
