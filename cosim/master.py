@@ -60,11 +60,15 @@ class Result:
         n = self[f"{prefix}impacts"]
         return self.time[1:][np.diff(n) > 0]
 
-    def after_events(self) -> "Result":
-        """The samples with pre-event samples removed (one value per time point)."""
-        keep = self.side != -1 if self.side is not None else slice(None)
-        return Result(self.names, self.time[keep], self.values[keep], self.events, None, self.steps,
-                      self.rollbacks, self.bracket_steps, self.wall_time)
+    def at_events(self, component: str, kind: str = "impact") -> list[tuple[float, int]]:
+        """(time, row of the post-event sample) of each logged event of that kind and component."""
+        out = []
+        for t, c, k in self.events:
+            if c == component and k == kind:
+                rows = np.flatnonzero(np.abs(self.time - t) <= 1e-9 * max(1.0, abs(t)))
+                if len(rows):
+                    out.append((t, int(rows[-1])))
+        return out
 
 
 def _split(ref: str, key: str) -> tuple[str, str]:

@@ -74,6 +74,10 @@ def plot_spec(result: Result, spec: dict, out_dir: str | Path) -> Path:
     if spec.get("circle"):
         a = np.linspace(0, 2 * np.pi, 400)
         ax.plot(spec["circle"] * np.cos(a), spec["circle"] * np.sin(a), color="0.6", lw=0.8)
+    return _finish(fig, ax, spec, out_dir, plt)
+
+
+def _finish(fig, ax, spec: dict, out_dir, plt) -> Path:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="best")
     if spec.get("title"):
@@ -87,9 +91,7 @@ def plot_spec(result: Result, spec: dict, out_dir: str | Path) -> Path:
 
 
 def _impact_map(result: Result, spec: dict, out_dir, plt) -> Path:
-    comp = spec["impact_map"]
-    times = [t for t, c, k in result.events if c == comp and k == "impact"]
-    rows = [np.flatnonzero(result.time == t)[-1] for t in times]
+    rows = [row for _, row in result.at_events(spec["impact_map"], "impact")]
     fig, ax = plt.subplots(figsize=(5.5, 5.0))
     lo, hi = np.inf, -np.inf
     for name, lab in zip(spec["y"], spec.get("labels", spec["y"])):
@@ -100,13 +102,4 @@ def _impact_map(result: Result, spec: dict, out_dir, plt) -> Path:
     ax.plot([lo - pad, hi + pad], [lo - pad, hi + pad], color="0.6", lw=0.8, label="fixed points")
     ax.set_xlabel("at impact k")
     ax.set_ylabel("at impact k + 1")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    if spec.get("title"):
-        ax.set_title(spec["title"], fontsize=10)
-    fig.tight_layout()
-    path = Path(out_dir) / spec["file"]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _finish(fig, ax, spec, out_dir, plt)

@@ -342,13 +342,8 @@ def _check(path, i, ch, result: Result) -> CheckResult:
         return CheckResult(name, bool(ok), ", ".join(parts))
     if kind == "at_impacts":
         comp = ch.get("component", ch["signal"].split(".")[0])
-        times = [t for t, c, k in result.events if c == comp and k == "impact"][int(ch.get("from_impact", 1)) - 1:]
         y = _signal(path, where, result, ch["signal"])
-        vals = []
-        for te in times:     # the post-event sample at the event point (the last sample at that time)
-            rows = np.flatnonzero(np.abs(result.time - te) <= 1e-9 * max(1.0, abs(te)))
-            if len(rows):
-                vals.append(y[rows[-1]])
+        vals = [y[row] for _, row in result.at_events(comp, "impact")[int(ch.get("from_impact", 1)) - 1:]]
         if not vals:
             return CheckResult(name, False, "no located impact")
         tol = float(ch.get("tol", 1e-9))

@@ -28,9 +28,8 @@ def run(variant=None, locate=None, derivatives=None, controller=None, step=None,
 
 def at_impacts(r, name):
     """Post-impact values of `name` at the located impacts, and the impact times."""
-    times = np.array([t for t, c, k in r.events if c == "plant" and k == "impact"])
-    rows = [np.flatnonzero(r.time == t)[-1] for t in times]
-    return times, r[name][rows]
+    located = r.at_events("plant", "impact")
+    return np.array([t for t, _ in located]), r[name][[row for _, row in located]]
 
 
 @pytest.mark.parametrize("variant", list(VARIANTS))
