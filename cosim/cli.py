@@ -129,7 +129,7 @@ def _parse_component_sets(items: list[str]) -> dict[str, dict[str, float]]:
 
 def run_scenario(path, variant=None, sets=None, locate=None, out_dir=None, csv=None, quiet=False, progress=True):
     """Runs a scenario, writes its CSV and plots, evaluates its checks; returns (scenario, result, checks)."""
-    from .results import plot_spec, write_csv
+    from .results import plot_spec, write_csv, write_events
 
     sc = Scenario(path, variant=variant, overrides=sets, locate_events=locate)
     bar = Progress(Path(path).stem, progress and sys.stderr.isatty())
@@ -139,6 +139,7 @@ def run_scenario(path, variant=None, sets=None, locate=None, out_dir=None, csv=N
     written = []
     if csv:
         written.append(write_csv(result, csv))
+        written.append(write_events(result, Path(csv).with_suffix(".events.csv")))
     if out_dir is not None:
         for spec in sc.plots:
             written.append(plot_spec(result, spec, out_dir))

@@ -18,6 +18,15 @@ def write_csv(result: Result, path: str | Path, prefix: str = "") -> Path:
     return path
 
 
+def write_events(result: Result, path: str | Path) -> Path:
+    """The event log: one line per event, `time,component,kind`."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    lines = ["time,component,kind"] + [f"{t:.17g},{c},{k}" for t, c, k in result.events]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
 def plot(result: Result, path: str | Path, signals: list[str], title: str = "") -> Path:
     """One panel per signal against time, events marked; written as PNG."""
     import matplotlib

@@ -202,6 +202,8 @@ def test_cli_run_check_and_errors(tmp_path, fmus):
     data = fmpy.util.read_csv(str(out))
     assert data.dtype.names[0] == "time" and "plant.x" in data.dtype.names and "controller.error" in data.dtype.names
     assert (tmp_path / "plots" / "billiard_pentagon_xy.png").stat().st_size > 10_000
+    log = (tmp_path / "pent.events.csv").read_text().splitlines()
+    assert log[0] == "time,component,kind" and sum(",plant,impact" in line for line in log) == 12
     assert cli("check", pent).returncode == 0
     shutil.copytree(ROOT / "scenarios" / "reference", tmp_path / "reference")
     failing = tmp_path / "coarse.toml"
