@@ -98,8 +98,9 @@ class Juggler2DTargets(Block):
         self.plan = (t, d, c, nxt, float(np.min(by * np.cos(bar) - bx * np.sin(bar))))
 
     def output(self, t, u):
-        if self.plan is None:
-            self._plan(t, u)
+        if self.plan is None:     # before the start event: no torque
+            return {"u1": 0.0, "theta_ref": u["theta"], "x_target": u["x"], "y_target": u["y"], "t_next": t,
+                    "viable": 1.0, "min_gap": 1.0}
         tk, d, c, nxt, min_gap = self.plan
         tau = t - tk
         return {"u1": self.I2 * (2 * c[2] + 6 * c[3] * tau),
@@ -108,11 +109,11 @@ class Juggler2DTargets(Block):
                 "min_gap": min_gap}
 
     def output_derivative(self, t, u):
-        if self.plan is None:
-            self._plan(t, u)
-        return {"u1": self.I2 * 6 * self.plan[2][3]}
+        return None if self.plan is None else {"u1": self.I2 * 6 * self.plan[2][3]}
 
     def event(self, t, events, u):
-        if any(kind == "impact" for _, kind in events):
+        kinds = {kind for _, kind in events}
+        if "impact" in kinds:
             self.n += 1
+        if kinds & {"start", "impact"}:
             self._plan(t, u)

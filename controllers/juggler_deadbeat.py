@@ -64,7 +64,7 @@ class DeadBeat1D(Block):
         if not self.gamma0 > 0:
             raise ValueError(f"DeadBeat1D.gamma0 = {self.gamma0}: it must be > 0")
         self.rng = random.Random(self.seed)
-        self.plan = None          # made at the first output, once the plant's state is known
+        self.plan = None          # made at the start event, once the plant's state is known
         self.plans = 0
 
     def _plan(self, t, u):
@@ -76,19 +76,18 @@ class DeadBeat1D(Block):
         self.plans += 1
 
     def output(self, t, u):
-        if self.plan is None:
-            self._plan(t, u)
+        if self.plan is None:     # before the start event: hold the table
+            return {"u": self.m2 * self.g, "t_next": t, "y_target": u["y1"], "v1_target": 0.0,
+                    "v2_target": 0.0, "plans": 0.0}
         tk, d, ys, v1s, v2s, A, B = self.plan
         return {"u": self.m2 * self.g + self.m2 * (A * (t - tk) + B), "t_next": tk + d, "y_target": ys,
                 "v1_target": v1s, "v2_target": v2s, "plans": float(self.plans)}
 
     def output_derivative(self, t, u):
-        if self.plan is None:
-            self._plan(t, u)
-        return {"u": self.m2 * self.plan[5]}
+        return None if self.plan is None else {"u": self.m2 * self.plan[5]}
 
     def event(self, t, events, u):
-        if any(kind == "impact" for _, kind in events):
+        if any(kind in ("start", "impact") for _, kind in events):
             self._plan(t, u)
 
     def get_state(self):

@@ -13,10 +13,15 @@ A block declares its ports and parameters as class attributes and implements ``o
 
 Optional methods: ``start(t)`` (after the parameters are set), ``advance(t, h, u)`` (internal
 state over a communication step), ``next_event(t)`` (the next time event after t),
-``event(t, events, u)`` (called at every event point with the events there and the inputs after
-them, i.e. the plant's post-event state), ``output_derivative(t, u)`` (d/dt of the outputs over
-the coming step, for consumers that accept input derivatives). State for rollback is a deep copy
-of the instance's attributes unless ``get_state``/``set_state`` are overridden.
+``event(t, events, u)`` (called at every event point with the (component, kind) events there and
+the inputs after them, i.e. the plant's post-event state; at the start time with
+("master", "start"), once the other components' initial outputs are known),
+``output_derivative(t, u)`` (d/dt of the outputs over the coming step, for consumers that accept
+input derivatives).
+
+A block's state changes in ``advance`` and ``event`` only; ``output`` computes, it does not
+change anything. State for rollback is a deep copy of the instance's attributes (taken only if
+the block has an ``advance``) unless ``get_state``/``set_state`` are overridden.
 """
 from __future__ import annotations
 

@@ -31,6 +31,7 @@ class Port:
     name: str
     unit: str | None = None
     start: float | None = None      # value used when an input is not connected
+    type: str = "Real"
 
 
 class FMUComponent:
@@ -39,9 +40,9 @@ class FMUComponent:
         self.name, self.fmu = name, fmu
         self.parameters = dict(parameters or {})
         md = fmu.md
-        self.inputs = {v.name: Port(v.name, getattr(v, "unit", None), _float(v.start))
+        self.inputs = {v.name: Port(v.name, getattr(v, "unit", None), _float(v.start), v.type)
                        for v in md.modelVariables if v.causality == "input"}
-        self.outputs = {v.name: Port(v.name, getattr(v, "unit", None))
+        self.outputs = {v.name: Port(v.name, getattr(v, "unit", None), None, v.type)
                         for v in md.modelVariables if v.causality == "output"}
         self.native_events = all(n in self.outputs for n in NATIVE_EVENT_OUTPUTS)
         self.has_time_events = "next_event_time" in self.outputs
@@ -58,6 +59,7 @@ class FMUComponent:
         self.bracket_steps = 0
         self._rollback = fmi2FMUstate()   # one state buffer, overwritten at every step (FMI 2.0 2.1.8)
         self._events = None
+        self._crossing = None
         if self.native_events:
             self._read_events = self.reader(["step_events", "t_step_event", "event_kind", "t_event", "impacts"])
         self._impacts_seen = 0
@@ -141,6 +143,7 @@ class FMUComponent:
         pass  # the buffer is reused; it is freed with the component
 
     def next_time_event(self, t: float) -> float:
+        """The next time event after t (or at t itself, before the first step)."""
         if not self.has_time_events:
             return math.inf
         te = self.get("next_event_time")
@@ -162,17 +165,29 @@ class FMUComponent:
             return None
         # bisection on the sign change, with the inputs held as they were over the step
         lo, hi = t, t + h
+        directions = list(self.indicators.values())
         while hi - lo > self.indicator_tol:
             mid = 0.5 * (lo + hi)
             self.set_state(saved)
             self.step(t, mid - t)
             self.bracket_steps += 1
             now = self.indicator_values()
-            if any(_crosses(before[i], now[i], list(self.indicators.values())[i]) for i in crossed):
+            if any(_crosses(before[i], now[i], directions[i]) for i in crossed):
                 hi = mid
             else:
                 lo = mid
+        # back to the end of the whole step: the master decides whether to roll back to hi
+        self.set_state(saved)
+        self.step(t, h)
+        self._crossing = (hi, [list(self.indicators)[i] for i in crossed])
         return hi if hi < t + h else None
+
+    def last_event(self) -> tuple[str, float] | None:
+        """Kind and time of the last event inside the last step of a native FMU."""
+        if not self.native_events:
+            return None
+        n, _, kind, t_event, _ = self._event_outputs()
+        return (EVENT_KINDS.get(int(kind), "event"), t_event) if n > 0 else None
 
     def step_events(self, tol: float) -> list[tuple[str, float, bool]]:
         """(kind, time, at the end) of the last event our plant FMU processed in the last step.
@@ -180,7 +195,13 @@ class FMUComponent:
         coincides with a time event there; otherwise it happened earlier in the step (at its
         start after an input change, or an event the policy does not locate)."""
         if not self.native_events:
-            return []
+            # a foreign FMU: the crossing bracketed in the step that ended here, if any
+            found, self._crossing = self._crossing, None
+            if found is None:
+                return []
+            t_cross, names = found
+            at_end = abs(self.fmu.time - t_cross) <= tol + 1e-12 * max(1.0, abs(t_cross))
+            return [(f"crossing of {n}", t_cross, at_end) for n in names]
         n, _, kind, t_event, impacts = self._event_outputs()
         new_impacts, self._impacts_seen = impacts - self._impacts_seen, impacts
         if n == 0:
@@ -191,9 +212,14 @@ class FMUComponent:
         found = [("impact", t_event, at_end)] if new_impacts > 0 and kind != "impact" else []
         return found + [(kind, t_event, at_end)]
 
-    def close(self) -> None:
+    def release(self) -> None:
+        """Frees the rollback buffer; the FMU stays open (for reuse from a pool)."""
         if self._rollback and self.fmu.slave is not None:
             self.fmu.slave.fmi2FreeFMUstate(self.fmu.slave.component, byref(self._rollback))
+        self._rollback = fmi2FMUstate()
+
+    def close(self) -> None:
+        self.release()
         self.fmu.close()
 
 
@@ -207,6 +233,7 @@ class BlockComponent:
         self.indicators = {}
         self.can_interpolate_inputs = False
         self.provides_derivatives = type(block).output_derivative is not Block.output_derivative
+        self._advances = type(block).advance is not Block.advance
         self.u = {n: (0.0 if s is None else s) for n, s in block.inputs.items()}
         self.t = 0.0
         self._out = None
@@ -253,10 +280,14 @@ class BlockComponent:
         self._out = None
 
     def get_state(self):
-        return self.block.get_state(), self.t, dict(self.u)
+        # a block changes its own state only in advance() and event(); event() runs after the
+        # master's decision to roll back, so a block without advance() needs only (t, u)
+        inner = self.block.get_state() if self._advances else None
+        return inner, self.t, dict(self.u)
 
     def set_state(self, state) -> None:
-        self.block.set_state(state[0])
+        if self._advances:
+            self.block.set_state(state[0])
         self.t, self.u = state[1], dict(state[2])
         self._out = None
 
@@ -275,6 +306,12 @@ class BlockComponent:
 
     def step_events(self, tol: float) -> list[tuple[str, float, bool]]:
         return []
+
+    def last_event(self):
+        return None
+
+    def release(self) -> None:
+        pass
 
     def on_event(self, t: float, events: list[tuple[str, str]]) -> None:
         self.block.event(t, events, self.u)

@@ -24,6 +24,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .components import BlockComponent
+
 
 class ConfigError(ValueError):
     """Components that cannot be run together; the message names the scenario key."""
@@ -121,6 +123,9 @@ class Master:
                 raise ConfigError(f"{c.key}: '{c.target}' is {what} of '{tc}' (inputs: {', '.join(dst.inputs)})")
             if c.target in seen:
                 raise ConfigError(f"{c.key}: input '{c.target}' is already connected by {seen[c.target]}")
+            if src.outputs[sv].type != "Real" or dst.inputs[tv].type != "Real":
+                raise ConfigError(f"{c.key}: '{c.source}' ({src.outputs[sv].type}) -> '{c.target}' "
+                                  f"({dst.inputs[tv].type}): only Real variables can be connected")
             su, tu = src.outputs[sv].unit, dst.inputs[tv].unit
             if su and tu and su != tu:
                 raise ConfigError(f"{c.key}: '{c.source}' is in {su} but '{c.target}' is in {tu}")
@@ -220,66 +225,108 @@ class Master:
                 derivs = [src.output_derivative(v) for v in svars]
             comp.set_inputs(tvars, values, derivs)
 
-    def _row(self, pre: bool = False) -> list[float]:
+    def _row(self, struck: set[str] | None = None, previous: list[float] | None = None) -> list[float]:
+        """The recorded signals now. For the sample before an event (`previous` given): a plant
+        struck at this point shows its pre-impact velocities (its *_pre outputs), and a block the
+        outputs it held since the previous sample, which are what acted up to the event."""
         row = [0.0] * len(self.record)
         for c, outs, pos, read, read_pre, ins in self._recorders:
-            if read:
-                for p, v in zip(pos, (read_pre if pre else read)()):
+            if previous is not None and isinstance(c, BlockComponent):
+                for p in pos:
+                    row[p] = previous[p]
+            elif read:
+                for p, v in zip(pos, (read_pre if struck and c.name in struck else read)()):
                     row[p] = v
             for p, v in ins:
                 row[p] = c.inputs_value(v)
         return row
+
+    def _time_event(self, comps, t: float, t_grid: float, eps: float) -> tuple[float, list[str]]:
+        """The next communication point after t: the grid point, or a time event before it (or on
+        it, within eps: then the event's own time), with the components that announced it."""
+        if not self.time_events:
+            return t_grid, []
+        found = [(c.next_time_event(t), c.name) for c in comps]
+        t_min = min((te for te, _ in found), default=math.inf)
+        if t_min > t_grid + eps:
+            return t_grid, []
+        return t_min, [name for te, name in found if te - t_min <= eps]
+
+    def _step_all(self, comps, t: float, t_end: float) -> None:
+        for c in comps:
+            c.step(t, t_end - t)
+
+    def _earliest_event(self, t, t_end, saved, before, last_located) -> float:
+        """The earliest event strictly inside (t, t_end) that the policy locates, or +inf."""
+        t_ev = math.inf
+        for name in self.locate:
+            c = self.components[name]
+            te = c.event_inside(t, t_end - t, saved[name], before.get(name, []))
+            if te is None:
+                continue
+            if te - last_located[name] >= self.min_event_interval:
+                t_ev = min(t_ev, te)
+            else:
+                # an accumulation stepped over: its end (contact closed) or a detachment still counts
+                last = c.last_event()
+                if last and last[0] in ("contact closed", "detachment") and last[1] < t_end - self.coincidence_tol:
+                    t_ev = min(t_ev, last[1])
+        return t_ev
 
     def run(self, start: float, stop: float, progress=None) -> Result:
         if not (math.isfinite(start) and math.isfinite(stop) and stop > start):
             raise ConfigError(f"time: start = {start}, stop = {stop}: stop must be after start")
         wall0 = _time.perf_counter()
         comps = list(self.components.values())
+        eps = 1e-12 * max(1.0, abs(start), abs(stop))
         for c in comps:
             c.initialize(start, stop)
         self.exchange()
+        # the start is an event point for the blocks: they plan from the state the others start in
+        events = [(start, name, "time") for name in self._time_event(comps, start - 2 * eps, start, eps)[1]]
+        for c in comps:
+            if hasattr(c, "on_event"):
+                c.on_event(start, [("master", "start")] + [(name, kind) for _, name, kind in events])
+        self.exchange()
         times, rows, sides = [start], [self._row()], [0]
-        events, steps, rollbacks = [], 0, 0
+        steps, rollbacks = 0, 0
         last_located = {name: -math.inf for name in self.components}
         t, n, h = start, 1, self.step_size
-        eps = 1e-12 * max(1.0, abs(start), abs(stop))
+        locating = self.locate_events and bool(self.locate)
         while t < stop - eps:
             t_grid = min(start + n * h, stop)
             if t_grid - t <= eps:
                 n += 1
                 continue
-            t_next, timed = t_grid, []
-            if self.time_events:
-                for c in comps:
-                    te = c.next_time_event(t)
-                    if te < t_next - eps:
-                        t_next, timed = te, [c.name]
-                    elif abs(te - t_next) <= eps:
-                        timed.append(c.name)
-                        t_next = min(t_next, te)
-            locating = self.locate_events and self.locate
+            t_next, timed = self._time_event(comps, t, t_grid, eps)
             saved = {c.name: c.get_state() for c in comps} if locating else None
             before = {c.name: c.indicator_values() for c in comps if c.indicators} if locating else {}
-            for c in comps:
-                c.step(t, t_next - t)
+            self._step_all(comps, t, t_next)
             steps += 1
             if locating:
-                t_ev = math.inf
-                for name in self.locate:
-                    c = self.components[name]
-                    te = c.event_inside(t, t_next - t, saved[name], before.get(name, []))
-                    if te is not None and te - last_located[name] >= self.min_event_interval:
-                        t_ev = min(t_ev, te)
+                t_ev = self._earliest_event(t, t_next, saved, before, last_located)
                 if t_ev < t_next - self.coincidence_tol:
                     for c in comps:
                         c.set_state(saved[c.name])
-                    for c in comps:
-                        c.step(t, t_ev - t)
+                    self._step_all(comps, t, t_ev)
                     steps += 1
                     rollbacks += 1
                     t_next, timed = t_ev, []
                 for c in comps:
                     c.free_state(saved[c.name])
+                if timed and t_next + self.coincidence_tol < stop:
+                    # an event just after a time event, within the coincidence, is that event point
+                    probe = {c.name: c.get_state() for c in comps}
+                    self._step_all(comps, t_next, t_next + self.coincidence_tol)
+                    t_after = self._earliest_event(t_next, t_next + 2 * self.coincidence_tol, probe, {}, last_located)
+                    for c in comps:
+                        c.set_state(probe[c.name])
+                    if t_after < math.inf:
+                        self._step_all(comps, t_next, t_after)
+                        steps += 1
+                        t_next = t_after
+                    for c in comps:
+                        c.free_state(probe[c.name])
             t = t_next
             stepped = [(c.name, kind, te, end) for c in comps for kind, te, end in c.step_events(self.coincidence_tol)]
             for name, _, _, end in stepped:
@@ -293,8 +340,9 @@ class Master:
                 # logged at their own time: an impact coinciding with a time event may precede it a little
                 events += [(te, name, kind) for name, kind, te in found]
                 if self.record_pre_events:
+                    struck = {name for name, kind, _, end in stepped if end and kind == "impact"}
                     times.append(t)
-                    rows.append(self._row(pre=True))
+                    rows.append(self._row(struck, rows[-1]))
                     sides.append(-1)
                 # the blocks react to the post-event outputs, and their reaction reaches the others
                 self.exchange()
@@ -309,9 +357,8 @@ class Master:
                 n += 1
             if progress is not None:
                 progress(t, start, stop)
-        result = Result(list(self.record), np.array(times), np.array(rows, dtype=float), events, np.array(sides),
-                        steps, rollbacks, sum(c.bracket_steps for c in comps), _time.perf_counter() - wall0)
-        return result
+        return Result(list(self.record), np.array(times), np.array(rows, dtype=float), events, np.array(sides),
+                      steps, rollbacks, sum(c.bracket_steps for c in comps), _time.perf_counter() - wall0)
 
 
 def simulate_plant(fmu, stop: float, step: float, outputs: list[str] | None = None,

@@ -30,7 +30,7 @@ class Gain(Block):
 
 
 class Clock(Block):
-    """Time events at the given instants; counts the event points it is called at."""
+    """Time events at the given instants; counts the time events it is called at."""
     inputs = {"y": 0.0}
     outputs = ("n",)
     parameters = {"times": (0.123, 0.456, 0.789)}
@@ -48,5 +48,6 @@ class Clock(Block):
         return min(later) if later else math.inf
 
     def event(self, t, events, u):
-        self.n += 1
-        self.seen.append((t, tuple(events), u["y"]))
+        if any(kind == "time" for _, kind in events):
+            self.n += 1
+            self.seen.append((t, tuple(events), u["y"]))
