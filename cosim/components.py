@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from fmpy.fmi2 import fmi2Boolean, fmi2FMUstate, fmi2Integer, fmi2Real, fmi2ValueReference
 
 from .block import Block
+from .errors import ConfigError
 from .fmu import FMU, FMUError
 
 EVENT_KINDS = {1: "impact", 2: "contact closed", 3: "detachment"}
@@ -241,7 +242,10 @@ class BlockComponent:
 
     def initialize(self, start_time: float, stop_time: float | None = None) -> None:
         self.t = start_time
-        self.block.start(start_time)
+        try:
+            self.block.start(start_time)
+        except (ValueError, TypeError) as err:
+            raise ConfigError(f"components.{self.name}.parameters: {err}") from None
         self._out = None
 
     def feedthrough(self, output: str) -> set[str]:

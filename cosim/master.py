@@ -25,10 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .components import BlockComponent
-
-
-class ConfigError(ValueError):
-    """Components that cannot be run together; the message names the scenario key."""
+from .errors import ConfigError
 
 
 @dataclass

@@ -44,16 +44,54 @@ TOP_KEYS = {"scenario", "time", "events", "components", "connections", "record",
 SCENARIO_KEYS = {"title", "paper", "equations", "figure", "description"}
 TIME_KEYS = {"start", "stop", "step"}
 EVENT_KEYS = {"locate", "time_events", "coincidence", "min_interval", "indicators", "forward_derivatives"}
-COMPONENT_KEYS = {"fmu", "block", "parameters"}
-PLOT_KEYS = {"file", "title", "x", "y", "styles", "labels", "xlabel", "ylabel", "equal", "circle", "impact_map"}
-CHECK_KEYS = {
-    "bound": {"signal", "after", "before", "min", "max", "abs", "between_events"},
-    "impact_times": {"component", "from_impact", "rule", "tol", "count", "min_count", "times", "interval"},
-    "at_impacts": {"signal", "component", "from_impact", "value", "values", "tol"},
-    "events": {"component", "event", "min", "max", "after", "before"},
-    "conservation": {"signal", "after", "before", "rtol"},
-    "reference": {"file", "signals", "tol", "time_tol", "after", "before"},
+STR, NUM, INT, BOOL = (str,), (int, float), (int,), (bool,)
+LIST_STR, LIST_NUM = "list of strings", "list of numbers"
+PLOT_SCHEMA = {"file": STR, "title": STR, "x": (str, list), "y": LIST_STR, "styles": LIST_STR, "labels": LIST_STR,
+               "xlabel": STR, "ylabel": STR, "equal": BOOL, "circle": NUM, "impact_map": STR}
+WINDOW = {"after": NUM, "before": NUM}
+CHECK_SCHEMA = {   # kind -> (keys and types, required keys, at least one of)
+    "bound": ({"signal": STR, "min": NUM, "max": NUM, "abs": BOOL, "between_events": BOOL, **WINDOW},
+              {"signal"}, {"min", "max"}),
+    "impact_times": ({"component": STR, "from_impact": INT, "rule": STR, "tol": NUM, "count": INT, "min_count": INT,
+                      "times": LIST_NUM, "interval": NUM}, {"component"}, {"rule", "count", "min_count", "times", "interval"}),
+    "at_impacts": ({"signal": STR, "component": STR, "from_impact": INT, "value": NUM, "values": LIST_NUM, "tol": NUM},
+                   {"signal"}, {"value", "values"}),
+    "events": ({"component": STR, "event": STR, "min": INT, "max": INT, **WINDOW}, set(), {"min", "max"}),
+    "conservation": ({"signal": STR, "rtol": NUM, **WINDOW}, {"signal", "rtol"}, set()),
+    "reference": ({"file": STR, "signals": LIST_STR, "tol": NUM, "time_tol": NUM, **WINDOW}, {"file", "signals", "tol"},
+                  set()),
 }
+EVENT_KINDS = ("impact", "contact closed", "detachment", "time")
+
+
+def _of_type(value, types) -> bool:
+    if types == LIST_STR:
+        return isinstance(value, list) and all(isinstance(v, str) for v in value)
+    if types == LIST_NUM:
+        return isinstance(value, list) and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+    if isinstance(value, bool) and bool not in types:
+        return False
+    return isinstance(value, types)
+
+
+def _type_name(types) -> str:
+    return types if isinstance(types, str) else " or ".join(t.__name__ for t in types)
+
+
+def _validate(table, schema: dict, required: set, one_of: set, where: str, path) -> dict:
+    """A table's keys and value types against its schema; the error names the key and the fix."""
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{path}: {where} must be a table")
+    _keys(table, set(schema) | {"name", "kind"} if "kind" in table else set(schema), where, path)
+    for key, value in table.items():
+        if key in schema and not _of_type(value, schema[key]):
+            raise ScenarioError(f"{path}: '{where}.{key}' = {value!r} must be of type {_type_name(schema[key])}")
+    for key in sorted(required):
+        if key not in table:
+            raise ScenarioError(f"{path}: '{where}.{key}' is required")
+    if one_of and not one_of & set(table):
+        raise ScenarioError(f"{path}: {where} says nothing to check: give one of {', '.join(sorted(one_of))}")
+    return table
 
 
 class ScenarioError(ValueError):
@@ -118,9 +156,13 @@ class Scenario:
             raise ScenarioError(f"{self.path}: not valid TOML: {err}") from None
         _keys(data, TOP_KEYS, "", self.path)
         variants = data.pop("variants", {})
+        if not isinstance(variants, dict) or not all(isinstance(v, dict) for v in variants.values()):
+            raise ScenarioError(f"{self.path}: [variants.NAME] must be tables of the scenario's own tables")
         if variant is not None:
             if variant not in variants:
                 raise ScenarioError(f"{self.path}: no variant '{variant}' (variants: {', '.join(variants) or 'none'})")
+            if not isinstance(variants[variant].get("components", {}), dict):
+                raise ScenarioError(f"{self.path}: variants.{variant}.components must be a table of components")
             data = _merge(data, variants[variant])
             _keys(data, TOP_KEYS - {"variants"}, "", self.path)
         self.variants = list(variants)
@@ -136,6 +178,8 @@ class Scenario:
         self.start = float(_typed(t, "start", NUMBER, "time", p, 0.0))
         self.stop = float(_typed(t, "stop", NUMBER, "time", p, required=True))
         self.step = float(_typed(t, "step", NUMBER, "time", p, required=True))
+        if not (math.isfinite(self.start) and math.isfinite(self.stop)):
+            raise ScenarioError(f"{p}: time.start and time.stop must be finite numbers of seconds")
         if not self.stop > self.start:
             raise ScenarioError(f"{p}: time.stop = {self.stop} must be after time.start = {self.start}")
         if not self.step > 0:
@@ -155,12 +199,19 @@ class Scenario:
         self.forward_derivatives = bool(_typed(ev, "forward_derivatives", (bool,), "events", p, True))
         self.indicators = _typed(ev, "indicators", (dict,), "events", p, {})
         comps = data.get("components")
+        for name, table in self.indicators.items():
+            if not isinstance(table, dict) or not all(_of_type(d, NUM) and d in (-1, 0, 1) for d in table.values()):
+                raise ScenarioError(f"{p}: events.indicators.{name} must be a table output = direction "
+                                    f"(-1 downward, 1 upward, 0 either), e.g. {{ h = -1 }}")
+            if isinstance(comps, dict) and name not in comps:
+                raise ScenarioError(f"{p}: events.indicators.{name}: no component '{name}' "
+                                    f"(components: {', '.join(comps)})")
         if not isinstance(comps, dict) or not comps:
             raise ScenarioError(f"{p}: [components.NAME] tables are required (e.g. [components.plant] fmu = \"BouncingBall\")")
         self.component_specs = {}
         for name, spec in comps.items():
             where = f"components.{name}"
-            _keys(spec, COMPONENT_KEYS, where, p)
+            _validate(spec, {"fmu": STR, "block": STR, "parameters": (dict,)}, set(), set(), where, p)
             if ("fmu" in spec) == ("block" in spec):
                 raise ScenarioError(f"{p}: '{where}' needs exactly one of 'fmu' (a model name in fmus/ or a path) "
                                     f"or 'block' ('path/file.py:Class')")
@@ -184,17 +235,37 @@ class Scenario:
         rec = data.get("record", {})
         _keys(rec, {"signals"}, "record", p)
         self.signals = _typed(rec, "signals", (list,), "record", p, None)
+        if self.signals is not None and not _of_type(self.signals, LIST_STR):
+            raise ScenarioError(f"{p}: record.signals must be a list of \"component.variable\" strings")
         self.plots = data.get("plots", [])
+        if not isinstance(self.plots, list):
+            raise ScenarioError(f"{p}: 'plots' must be a list of [[plots]] tables")
         for i, pl in enumerate(self.plots):
-            _keys(pl, PLOT_KEYS, f"plots[{i}]", p)
-            _typed(pl, "file", (str,), f"plots[{i}]", p, required=True)
-            _typed(pl, "y", (list,), f"plots[{i}]", p, required=True)
+            _validate(pl, PLOT_SCHEMA, {"file", "y"}, set(), f"plots[{i}]", p)
+            for key in ("styles", "labels") + (("x",) if isinstance(pl.get("x"), list) else ()):
+                if key in pl and len(pl[key]) != len(pl["y"]):
+                    raise ScenarioError(f"{p}: plots[{i}].{key} has {len(pl[key])} entries, y has {len(pl['y'])}")
         self.checks = data.get("checks", [])
+        if not isinstance(self.checks, list):
+            raise ScenarioError(f"{p}: 'checks' must be a list of [[checks]] tables")
         for i, ch in enumerate(self.checks):
-            kind = _typed(ch, "kind", (str,), f"checks[{i}]", p, required=True)
-            if kind not in CHECK_KEYS:
-                raise ScenarioError(f"{p}: checks[{i}].kind = {kind!r} (valid: {', '.join(CHECK_KEYS)})")
-            _keys(ch, CHECK_KEYS[kind] | {"name", "kind"}, f"checks[{i}]", p)
+            where = f"checks[{i}]"
+            if not isinstance(ch, dict):
+                raise ScenarioError(f"{p}: {where} must be a table")
+            kind = _typed(ch, "kind", (str,), where, p, required=True)
+            if kind not in CHECK_SCHEMA:
+                raise ScenarioError(f"{p}: {where}.kind = {kind!r} (valid: {', '.join(CHECK_SCHEMA)})")
+            schema, required, one_of = CHECK_SCHEMA[kind]
+            _validate(ch, schema, required, one_of, where, p)
+            if "rule" in ch and ch["rule"] != "integers":
+                raise ScenarioError(f"{p}: {where}.rule = {ch['rule']!r} (valid: 'integers')")
+            if "component" in ch and ch["component"] not in comps:
+                raise ScenarioError(f"{p}: {where}.component = {ch['component']!r}: no such component "
+                                    f"(components: {', '.join(comps)})")
+            ev_kind = ch.get("event")
+            if ev_kind is not None and ev_kind not in EVENT_KINDS and not ev_kind.startswith("crossing of "):
+                raise ScenarioError(f"{p}: {where}.event = {ev_kind!r} (valid: {', '.join(EVENT_KINDS)}, "
+                                    f"'crossing of OUTPUT')")
 
     # ------------------------------------------------------------ building and running
     def _fmu_path(self, name: str, where: str) -> Path:
@@ -234,7 +305,9 @@ class Scenario:
                     fmu = FMU(path, instance_name=name)
                     if pool is not None:
                         pool[key] = fmu
-                for pname in params:
+                for pname, value in params.items():
+                    if not _of_type(value, NUM + BOOL):
+                        raise ScenarioError(f"{self.path}: {where}.parameters.{pname} = {value!r} must be a number")
                     v = fmu.variables.get(pname)
                     if v is None or v.causality not in ("parameter", "input"):
                         valid = ", ".join(n for n, x in fmu.variables.items() if x.causality in ("parameter", "input"))
@@ -249,6 +322,11 @@ class Scenario:
     def master(self, pool: dict | None = None) -> Master:
         comps = self.components(pool)
         try:
+            if self.signals is not None:
+                for i, ch in enumerate(self.checks):
+                    for sig in [ch["signal"]] if "signal" in ch else ch.get("signals", []):
+                        if sig not in self.signals:
+                            raise ConfigError(f"checks[{i}] uses '{sig}', which record.signals does not record")
             if self.locate_components is not None:
                 unknown = self.locate_components - set(comps)
                 if unknown:
@@ -265,10 +343,11 @@ class Scenario:
         master = self.master(pool)
         try:
             return master.run(self.start, self.stop, progress=progress)
+        except ConfigError as err:
+            raise ScenarioError(f"{self.path}: {err}") from None
         finally:
-            if pool is None:
-                for c in master.components.values():
-                    c.close()
+            for c in master.components.values():
+                c.release() if pool is not None else c.close()
 
     # ------------------------------------------------------------ checks
     def evaluate(self, result: Result) -> list[CheckResult]:
@@ -293,6 +372,14 @@ def _signal(path, where, result, name):
 
 
 def _check(path, i, ch, result: Result) -> CheckResult:
+    for sig in [ch["signal"]] if "signal" in ch else ch.get("signals", []):
+        y = _signal(path, f"checks[{i}]", result, sig)
+        if not np.all(np.isfinite(y[_window(ch, result)])):
+            return CheckResult(ch.get("name", ch["kind"]), False, f"{sig} is not finite in the window")
+    return _evaluate(path, i, ch, result)
+
+
+def _evaluate(path, i, ch, result: Result) -> CheckResult:
     where = f"checks[{i}]"
     kind = ch["kind"]
     name = ch.get("name", f"{kind} #{i}")
@@ -312,7 +399,7 @@ def _check(path, i, ch, result: Result) -> CheckResult:
             parts.append(f"min {y.min():.3e} (bound {ch['min']:g})")
         return CheckResult(name, ok, ", ".join(parts) + f" over {m.sum()} samples")
     if kind == "impact_times":
-        comp = ch.get("component", "plant")
+        comp = ch["component"]
         times = np.array([t for t, c, k in result.events if c == comp and k == "impact"])
         k0 = int(ch.get("from_impact", 1)) - 1
         sel = times[k0:]
@@ -330,8 +417,8 @@ def _check(path, i, ch, result: Result) -> CheckResult:
             parts.append(f"max distance to an integer from impact {k0 + 1} on: {dev:.3e} (tol {tol:g})")
         elif "times" in ch:
             exp = np.asarray(ch["times"], dtype=float)
-            n = min(len(exp), len(times))
-            dev = np.abs(times[:n] - exp[:n]).max() if n else math.inf
+            n = min(len(exp), len(sel))
+            dev = np.abs(sel[:n] - exp[:n]).max() if n else math.inf
             ok &= n == len(exp) and bool(dev <= tol)
             parts.append(f"max deviation {dev:.3e} from {len(exp)} given times (tol {tol:g})")
         if "interval" in ch:
@@ -364,6 +451,8 @@ def _check(path, i, ch, result: Result) -> CheckResult:
         return CheckResult(name, ok, f"{len(sel)} events (min {ch.get('min', 0)}, max {ch.get('max', 'none')})")
     if kind == "conservation":
         y = _signal(path, where, result, ch["signal"])[_window(ch, result, post)]
+        if len(y) < 2:
+            return CheckResult(name, False, "fewer than two samples in the window")
         ref = max(abs(y[0]), 1e-300)
         drift = np.ptp(y) / ref
         return CheckResult(name, bool(drift <= ch["rtol"]), f"relative variation {drift:.3e} (rtol {ch['rtol']:g})")
@@ -382,17 +471,25 @@ def _tube(path, where, name, ch, result: Result) -> CheckResult:
     tr = ref["time"]
     dt, tol = float(ch.get("time_tol", 1e-6)), float(ch["tol"])
     mask = _window(ch, result, result.side != -1 if result.side is not None else None)
+    if not mask.any():
+        return CheckResult(name, False, "no sample in the window")
+    t = result.time[mask]
+    lo_i, hi_i = np.searchsorted(tr, t - dt), np.searchsorted(tr, t + dt, side="right")
     worst, where_worst = 0.0, None
     for sig in ch["signals"]:
         if sig not in ref.dtype.names:
             raise ScenarioError(f"{path}: {where}.signals: '{sig}' is not a column of {file.name}")
-        y, yr = _signal(path, where, result, sig), ref[sig]
-        for t, v in zip(result.time[mask], y[mask]):
-            lo_i, hi_i = np.searchsorted(tr, t - dt), np.searchsorted(tr, t + dt, side="right")
-            cands = list(yr[lo_i:hi_i]) + [np.interp(t - dt, tr, yr), np.interp(t + dt, tr, yr)]
-            excess = max(min(cands) - v, v - max(cands), 0.0)
-            if excess > worst:
-                worst, where_worst = excess, (sig, t)
+        v, yr = _signal(path, where, result, sig)[mask], ref[sig]
+        # the reference's range over [t - dt, t + dt]: its samples inside and its values at the ends
+        lo = np.minimum(np.interp(t - dt, tr, yr), np.interp(t + dt, tr, yr))
+        hi = np.maximum(np.interp(t - dt, tr, yr), np.interp(t + dt, tr, yr))
+        for k in np.flatnonzero(hi_i > lo_i):
+            seg = yr[lo_i[k]:hi_i[k]]
+            lo[k], hi[k] = min(lo[k], seg.min()), max(hi[k], seg.max())
+        excess = np.maximum(np.maximum(lo - v, v - hi), 0.0)
+        k = int(np.argmax(excess))
+        if not excess[k] <= worst:
+            worst, where_worst = float(excess[k]), (sig, t[k])
     ok = worst <= tol
     detail = f"largest excursion outside the tube {worst:.3e} (tol {tol:g}, time tolerance {dt:g} s)"
     if where_worst:

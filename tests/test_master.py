@@ -146,7 +146,83 @@ BAD = [
     ("[events]", "[event]", ["unknown key 'event'", "events"]),
     ("forward_derivatives = true", "locate = 1", ["'events.locate' = 1", "bool"]),
     ('paper = "none: a closed form"', "", ["'scenario.paper' is required"]),
+    ('fmu = "BouncingBall"', "fmu = 5", ["'components.ball.fmu' = 5", "str"]),
+    ('block = "tests/blocks.py:Ramp"', "block = 5", ["'components.ramp.block' = 5", "str"]),
+    ("h0 = 100.0", 'h0 = "high"', ["components.ball.parameters.h0 = 'high'", "must be a number"]),
+    ("stop = 2.0", "stop = inf", ["time.start and time.stop must be finite"]),
+    ("[components.ball]", '[record]\nsignals = [1, 2]\n[components.ball]', ["record.signals", "strings"]),
+    ("forward_derivatives = true", "indicators = { ball = { h = \"down\" } }", ["events.indicators.ball", "direction"]),
+    ("forward_derivatives = true", "indicators = { bal = { h = -1 } }", ["events.indicators.bal", "no component 'bal'"]),
+    ('connections = ["ramp.u -> ball.F"]', 'plots = 5\nconnections = ["ramp.u -> ball.F"]', ["'plots' must be a list"]),
 ]
+
+CHECK_BAD = [
+    ('kind = "bound"\nsignal = "ball.h"', ["checks[0] says nothing to check", "max, min"]),
+    ('kind = "bound"\nsignal = "ball.h"\nmax = "1"', ["'checks[0].max' = '1'", "int or float"]),
+    ('kind = "impact_times"\ncomponent = "ball"\nrule = "integer"', ["checks[0].rule = 'integer'", "'integers'"]),
+    ('kind = "impact_times"\nrule = "integers"', ["'checks[0].component' is required"]),
+    ('kind = "events"\ncomponent = "bal"\nmax = 0', ["checks[0].component = 'bal'", "ball, ramp"]),
+    ('kind = "events"\nevent = "impakt"\nmax = 0', ["checks[0].event = 'impakt'", "impact"]),
+    ('kind = "conservation"\nsignal = "ball.h"', ["'checks[0].rtol' is required"]),
+    ('kind = "reference"\nfile = "r.csv"\nsignals = "ball.h"\ntol = 1', ["'checks[0].signals'", "list of strings"]),
+    ('kind = "bound"\nsignal = "ball.v"\nmax = 1', ["checks[0] uses 'ball.v'", "does not record"]),
+]
+
+
+@pytest.mark.parametrize("check, words", CHECK_BAD)
+def test_bad_checks_are_refused_before_the_run(tmp_path, fmus, check, words):
+    text = BALL_AND_RAMP + '[record]\nsignals = ["ball.h", "ramp.u"]\n[[checks]]\n' + check + "\n"
+    with pytest.raises(ScenarioError) as err:
+        scenario(tmp_path, text).master()
+    for w in words:
+        assert w in str(err.value), str(err.value)
+
+
+def test_checks_fail_on_nan_empty_windows_and_count_from_the_given_impact(tmp_path, fmus):
+    """A check must not pass for want of data: NaN values, an empty window; and a list of
+    expected impact times starts at from_impact."""
+    import shutil
+    text = """
+    [scenario]
+    title = "a bouncing ball"
+    paper = "none: the closed form"
+    [time]
+    stop = 2.0
+    step = 0.01
+    [components.ball]
+    fmu = "BouncingBall"
+    parameters = { e = 0.5 }
+    [[checks]]
+    kind = "reference"
+    file = "ref.csv"
+    signals = ["ball.h"]
+    tol = 1e-12
+    [[checks]]
+    kind = "reference"
+    file = "ok.csv"
+    signals = ["ball.h"]
+    tol = 1.0
+    after = 5.0
+    [[checks]]
+    kind = "impact_times"
+    component = "ball"
+    from_impact = 2
+    times = [T2]
+    tol = 1e-12
+    """
+    t1 = np.sqrt(2 / G)
+    (tmp_path / "ref.csv").write_text("time,ball.h\n0,nan\n3,nan\n")
+    (tmp_path / "ok.csv").write_text("time,ball.h\n0,0\n3,0\n")
+    sc = scenario(tmp_path, text.replace("T2", repr(float(t1 + 2 * 0.5 * G * t1 / G))))
+    nan_ref, empty, second = sc.evaluate(sc.run())
+    assert not nan_ref.passed and not empty.passed and "no sample" in empty.detail
+    assert second.passed, second.detail
+
+
+def test_block_parameter_errors_name_the_component(tmp_path, fmus):
+    p = cli("check", str(ROOT / "scenarios" / "billiard_pentagon.toml"), "--set", "controller.N=2.5")
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+    assert "components.controller.parameters" in p.stderr and "integer" in p.stderr
 
 
 @pytest.mark.parametrize("old, new, words", BAD)
