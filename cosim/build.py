@@ -25,7 +25,7 @@ from xml.sax.saxutils import quoteattr
 
 import fmpy
 
-from .spec import Spec, Variable, load_spec
+from .spec import Spec, load_spec
 
 ROOT = Path(__file__).resolve().parent.parent
 COMMON = ROOT / "plant_src" / "common"
@@ -111,9 +111,9 @@ def generate_header(spec: Spec, guid: str) -> str:
     lines += ["", f"#define HAS_PLANT_OUTPUTS {1 if spec.plant_outputs else 0}",
               f"#define HAS_PLANT_CHECK {1 if spec.plant_check else 0}"]
     lines += ["", "/* variables the kernel reads and writes */",
-              f"#define R_RTOL V_rtol", f"#define R_ATOL V_atol", f"#define R_GAP_TOL V_gap_tol",
-              f"#define R_ZENO_GAP V_zeno_gap", f"#define R_T_EVENT V_t_event", f"#define R_T_STEP_EVENT V_t_step_event",
-              f"#define Z_IMPACTS Z_impacts", f"#define Z_EVENT_KIND Z_event_kind", f"#define Z_STEP_EVENTS Z_step_events",
+              "#define R_RTOL V_rtol", "#define R_ATOL V_atol", "#define R_GAP_TOL V_gap_tol",
+              "#define R_ZENO_GAP V_zeno_gap", "#define R_T_EVENT V_t_event", "#define R_T_STEP_EVENT V_t_step_event",
+              "#define Z_IMPACTS Z_impacts", "#define Z_EVENT_KIND Z_event_kind", "#define Z_STEP_EVENTS Z_step_events",
               '#define START_VALUE_NAMES "' + ", ".join(c["q"] + "0, " + c["v"] + "0" for c in spec.coordinates) + '"',
               ""]
     for arr in ("IDX_INPUT", "IDX_Q", "IDX_V", "IDX_Q0", "IDX_V0", "IDX_VPRE", "IDX_GAP", "IDX_LAMBDA", "IDX_IMPULSE", "IDX_E", "IDX_CLOSED"):

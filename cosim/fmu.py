@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import shutil
 import tempfile
-from ctypes import byref
 from pathlib import Path
 
 import fmpy

@@ -1,4 +1,5 @@
 """Shared fixtures: every FMU is built once per session (the build skips what is up to date)."""
+import textwrap
 from pathlib import Path
 
 import pytest
@@ -29,3 +30,17 @@ def open_fmu(fmus):
     yield _open
     for fmu in opened:
         fmu.close()
+
+
+def write_scenario(tmp_path, text, **kw):
+    """A scenario file written from (indented) TOML text, loaded."""
+    from cosim.scenario import Scenario
+    path = tmp_path / "s.toml"
+    path.write_text(textwrap.dedent(text))
+    return Scenario(path, **kw)
+
+
+def blocks_scenario(connections: str, components: str) -> str:
+    """A one-second scenario of the given components and connections."""
+    return (f"connections = [{connections}]\n[scenario]\ntitle = \"test\"\npaper = \"none\"\n"
+            f"[time]\nstop = 1.0\nstep = 0.1\n{textwrap.dedent(components)}")

@@ -3,13 +3,13 @@ foreign FMUs located by bracketing, evaluation order, and the errors of bad scen
 import shutil
 import subprocess
 import sys
-import textwrap
 
 import numpy as np
 import pytest
 
 from cosim.build import ROOT
 from cosim.scenario import Scenario, ScenarioError
+from conftest import blocks_scenario, write_scenario
 
 G = 9.81
 
@@ -33,10 +33,7 @@ parameters = { a = 3.0, b = 5.0 }
 """
 
 
-def scenario(tmp_path, text, name="s.toml", **kw):
-    path = tmp_path / name
-    path.write_text(textwrap.dedent(text))
-    return Scenario(path, **kw)
+scenario = write_scenario
 
 
 def test_linear_input_reaches_the_plant_exactly(tmp_path, fmus):
@@ -181,7 +178,6 @@ def test_bad_checks_are_refused_before_the_run(tmp_path, fmus, check, words):
 def test_checks_fail_on_nan_empty_windows_and_count_from_the_given_impact(tmp_path, fmus):
     """A check must not pass for want of data: NaN values, an empty window; and a list of
     expected impact times starts at from_impact."""
-    import shutil
     text = """
     [scenario]
     title = "a bouncing ball"
@@ -235,24 +231,28 @@ def test_bad_scenario_files_name_the_file_the_key_and_the_choices(tmp_path, fmus
 
 
 def test_unconnected_input_without_start_and_algebraic_loop(tmp_path, fmus):
-    text = """
-    connections = [CONN]
-    [scenario]
-    title = "gains"
-    paper = "none"
-    [time]
-    stop = 1.0
-    step = 0.1
+    gains = """
     [components.g1]
     block = "tests/blocks.py:Gain"
     [components.g2]
     block = "tests/blocks.py:Gain"
     """
     with pytest.raises(ScenarioError, match=r"input 'g2.y' is not connected and has no start value"):
-        scenario(tmp_path, text.replace("CONN", '"g2.u -> g1.y"')).master()
+        scenario(tmp_path, blocks_scenario('"g2.u -> g1.y"', gains)).master()
     with pytest.raises(ScenarioError) as err:
-        scenario(tmp_path, text.replace("CONN", '"g1.u -> g2.y", "g2.u -> g1.y"')).master()
+        scenario(tmp_path, blocks_scenario('"g1.u -> g2.y", "g2.u -> g1.y"', gains)).master()
     assert "algebraic loop" in str(err.value) and "connections[0]" in str(err.value)
+
+
+def test_only_real_variables_can_be_connected(tmp_path, fmus):
+    comps = """
+    [components.ball]
+    fmu = "BouncingBall"
+    [components.gain]
+    block = "tests/blocks.py:Gain"
+    """
+    with pytest.raises(ScenarioError, match=r"connections\[0\].*Integer.*only Real"):
+        scenario(tmp_path, blocks_scenario('"ball.impacts -> gain.y"', comps)).master()
 
 
 def test_missing_or_broken_file_and_unknown_variant(tmp_path):

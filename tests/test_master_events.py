@@ -1,21 +1,18 @@
 """Event points of the master in the corner cases found in review: time events on and near grid
 points, at the start, an impact just after a time event, foreign FMUs, the accumulation policy,
 pre-event samples, and independence of the order of the components."""
-import textwrap
 
 import numpy as np
 import pytest
 
 from cosim.build import ROOT
-from cosim.scenario import Scenario, ScenarioError
+from cosim.scenario import Scenario
+from conftest import write_scenario
 
 G = 9.81
 
 
-def scenario(tmp_path, text, **kw):
-    path = tmp_path / "s.toml"
-    path.write_text(textwrap.dedent(text))
-    return Scenario(path, **kw)
+scenario = write_scenario
 
 
 CLOCKED_BALL = """
@@ -152,21 +149,3 @@ def test_the_order_of_the_components_does_not_matter(fmus):
     b = Scenario(path).run()
     assert np.array_equal(a.time, b.time)
     np.testing.assert_array_equal(a["plant.y1"], b["plant.y1"])
-
-
-def test_only_real_variables_can_be_connected(tmp_path, fmus):
-    text = """
-    connections = ["ball.impacts -> gain.y"]
-    [scenario]
-    title = "x"
-    paper = "none"
-    [time]
-    stop = 1.0
-    step = 0.1
-    [components.ball]
-    fmu = "BouncingBall"
-    [components.gain]
-    block = "tests/blocks.py:Gain"
-    """
-    with pytest.raises(ScenarioError, match=r"connections\[0\].*Integer.*only Real"):
-        scenario(tmp_path, text).master()
