@@ -102,3 +102,115 @@ def juggler1d_map(v1_pre, v2_pre, m1, m2, e):
     """Eq. (29), second line at an impact: y1'(t_k+) = (m-e)/(1+m) y1'- + (1+e)/(1+m) y2'-."""
     m = m1 / m2
     return (m - e) / (1 + m) * v1_pre + (1 + e) / (1 + m) * v2_pre
+
+
+# ---------------------------------------------------------------- linear jugglers
+# brogliato-mabrouk-zavalario-2006-linear-jugglers.txt: M1 q1'' = A1^T lambda, M2 q2'' = E u + A2^T
+# lambda, 0 <= A q + B _|_ lambda >= 0, Moreau's impact law (eqs. 2-4).
+
+_LEMKE = None
+
+
+def lcp(Mat, q) -> tuple[np.ndarray, np.ndarray]:
+    """w = Mat z + q, 0 <= z _|_ w >= 0, by the kernel's own Lemke solver (plant_src/common/linalg.c,
+    built as a shared library): the analyses and the FMUs solve their LCPs alike."""
+    global _LEMKE
+    if _LEMKE is None:
+        import ctypes
+        from .build import linalg_library
+        lib = ctypes.CDLL(str(linalg_library()))
+        fn = lib.lcp_lemke
+        dbl = ctypes.POINTER(ctypes.c_double)
+        fn.argtypes = [ctypes.c_int, dbl, dbl, dbl, dbl]
+        fn.restype = ctypes.c_int
+        _LEMKE = fn
+    import ctypes
+    Mat = np.ascontiguousarray(np.atleast_2d(Mat), dtype=float)
+    q = np.ascontiguousarray(np.atleast_1d(q), dtype=float)
+    z, w = np.zeros(len(q)), np.zeros(len(q))
+    ptr = lambda a: a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+    if _LEMKE(len(q), ptr(Mat), ptr(q), ptr(z), ptr(w)) != 0:
+        raise ValueError("the LCP has no solution (Lemke's method ended on a ray)")
+    return z, w
+
+
+def moreau_impact(M, A, e: float, v_pre, i: int) -> tuple[np.ndarray, float]:
+    """Eq. (4), a simple impact on constraint i: (q'+, p). If A^i q'- < 0,
+    q'+ = q'- - (1 + e) (A^i q'-) / (A^i M^-1 A^iT) M^-1 A^iT and p = -(1 + e) A^i q'- / (A^i M^-1 A^iT)
+    >= 0; otherwise nothing jumps (p = 0)."""
+    M, A, v = np.atleast_2d(M).astype(float), np.atleast_2d(A).astype(float), np.asarray(v_pre, dtype=float)
+    a = A[i]
+    w = a @ v
+    if w >= 0:
+        return v.copy(), 0.0
+    Minv_a = np.linalg.solve(M, a)
+    p = -(1 + e) * w / (a @ Minv_a)
+    return v + p * Minv_a, p
+
+
+def backlash_impact(v_object, v_robot, m1, m2, e):
+    """The object's velocity after the robot strikes it (Ex. 1, eq. 4): the same formula for both
+    walls, v+ = v + (1 + e) m2/(m1 + m2) (v_robot - v); the left wall (constraint 1) needs
+    v_robot > v, the right one (constraint 2) v_robot < v."""
+    return v_object + (1 + e) * m2 / (m1 + m2) * (v_robot - v_object)
+
+
+def backlash_robot_velocity(v_object, v_wanted, m1, m2, e):
+    """The robot's pre-impact velocity that gives the object v_wanted (inverse of backlash_impact)."""
+    return v_object + (v_wanted - v_object) * (m1 + m2) / ((1 + e) * m2)
+
+
+def backlash_reachable(q, v, a, b, constraint: int) -> bool:
+    """App. B/C: (a, b) is reached from (q, v) in one impact on `constraint` iff the object gets
+    to a by flying (a on the side of its motion, or a = q) and b is on the side the wall pushes:
+    b < v for the right wall (2), b > v for the left wall (1)."""
+    ahead = (a - q) * v > 0 or a == q
+    return ahead and (b < v if constraint == 2 else b > v)
+
+
+def backlash_reachable_lcp(v, b, m1, m2, e, constraint: int) -> bool:
+    """The velocity part of App. B's KKT conditions (51) as an LCP in the multiplier mu of the
+    approach condition, solved by the kernel's Lemke: the object's post-impact velocity b is
+    reachable iff mu = 0 (the unconstrained least-squares robot velocity strikes, i.e. approaches).
+    min 1/2 (k x + (1 - k) v - b)^2 over the robot velocity x, s (v - x) >= 0 (s = 1 for the right
+    wall, -1 for the left), k = (1 + e) m2/(m1 + m2): LCP  w = mu / k^2 + s (v - b) / k."""
+    k = (1 + e) * m2 / (m1 + m2)
+    s = 1.0 if constraint == 2 else -1.0
+    mu, _ = lcp([[1.0 / k ** 2]], [s * (v - b) / k])
+    return bool(mu[0] == 0.0) and b != v
+
+
+def backlash_plan(q, v, a, b, away: float = 0.5, tau: float = 0.2):
+    """At most three impacts (Lemma 7; two suffice with both walls) taking the object from (q, v),
+    just after an impact, to the position a with the post-impact velocity b:
+    [(constraint, position, velocity after)]. One impact when a is ahead of the object (or it is
+    at a); otherwise it is first turned towards a with the speed `away`, after flying `tau`
+    seconds (at once if at rest), then struck at a (the detour of App. C)."""
+    def wall(v_from, v_to):
+        return 2 if v_to < v_from else 1
+    if a == q and b == v:
+        return []
+    if (a - q) * v > 0 or a == q:
+        if b != v:
+            return [(wall(v, b), a, b)]
+        # a is ahead but b is the velocity it has: strike it on the way, and at a back to b
+        mid = q + (a - q) / 2
+        return [(wall(v, 2 * v), mid, 2 * v), (wall(2 * v, b), a, b)]
+    q_turn = q + v * tau
+    sign = 1.0 if a > q_turn else -1.0
+    turn = sign * (away if abs(sign * away - b) > 1e-9 and sign * away != v else 2 * away)
+    return [(wall(v, turn), q_turn, turn), (wall(turn, b), a, b)]
+
+
+def backlash_run_plan(q, v, plan, m1, m2, e):
+    """The object's state after each planned impact, from the flight and impact maps alone, with the
+    robot's pre-impact velocity of each impact; checks that each impact is reachable (flight
+    forward in time, the wall approaching)."""
+    states = []
+    for constraint, a, b in plan:
+        if not backlash_reachable(q, v, a, b, constraint):
+            raise ValueError(f"impact at {a} with velocity {b} is not reachable from ({q}, {v}) on constraint {constraint}")
+        v_robot = backlash_robot_velocity(v, b, m1, m2, e)
+        q, v = a, backlash_impact(v, v_robot, m1, m2, e)
+        states.append((q, v, v_robot))
+    return states

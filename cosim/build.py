@@ -300,3 +300,22 @@ def build_all(roots: list[Path] | None = None, out_dir: Path | None = None, forc
             log(f"{'built' if rebuilt else 'up to date'}: {fmu.relative_to(out_dir.parent) if fmu.is_relative_to(out_dir.parent) else fmu}")
         built.append(fmu)
     return built
+
+
+def linalg_library(out_dir: Path | None = None) -> Path:
+    """The kernel's linalg.c (Cholesky, Lemke) as a shared library for cosim.analysis, so that
+    the analyses solve their LCPs with the same solver as the FMUs. Rebuilt when the source changes."""
+    src = COMMON / "linalg.c"
+    out_dir = out_dir or ROOT / "build"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    digest = hashlib.sha256(src.read_bytes() + (COMMON / "linalg.h").read_bytes()).hexdigest()[:12]
+    lib = out_dir / f"libcosim_linalg_{digest}.so"
+    if not lib.exists():
+        tmp = lib.with_suffix(".tmp")
+        cmd = ["cc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-fPIC", "-shared", "-I", str(COMMON),
+               str(src), "-o", str(tmp), "-lm"]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise BuildError(f"linalg.c: the C compiler failed:\n{proc.stderr.strip()}")
+        tmp.replace(lib)
+    return lib

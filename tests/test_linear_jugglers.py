@@ -1,0 +1,130 @@
+"""Linear jugglers (brogliato-mabrouk-zavalario 2006): Moreau's impact law (eq. 4) against the
+kernel, the reachable sets of the impacting pair (Ex. 1, App. B and C, Lemma 7), and Problem 1
+solved two ways for n = 2."""
+import numpy as np
+import pytest
+from scipy.optimize import least_squares
+
+from cosim import analysis
+from cosim.master import simulate_plant
+
+M1, M2 = 0.3, 1.7
+A_BACKLASH = np.array([[1.0, -1.0], [-1.0, 1.0]])
+
+
+@pytest.mark.parametrize("seed", range(5))
+@pytest.mark.parametrize("e", [0.0, 0.6, 1.0])
+def test_moreau_impact_law(seed, e):
+    """After a simple impact on constraint i: A^i q'+ = -e A^i q'-, the jump is along M^-1 A^iT with
+    p >= 0; no jump when A^i q'- >= 0 (the plate pusher's A, random masses and velocities)."""
+    rng = np.random.default_rng(seed)
+    th1, th2 = rng.uniform(0.1, 3.0, 2)
+    A = np.array([[np.cos(th1), np.sin(th1), -1, 0], [np.cos(th2), np.sin(th2), 0, -1]])
+    M = np.diag(rng.uniform(0.5, 2.0, 4))
+    for i in (0, 1):
+        v = rng.normal(size=4)
+        if A[i] @ v >= 0:
+            v -= (A[i] @ v + 0.5) * A[i] / (A[i] @ A[i])
+        vp, p = analysis.moreau_impact(M, A, e, v, i)
+        assert abs(A[i] @ vp + e * (A[i] @ v)) < 1e-12
+        jump = M @ (vp - v)
+        np.testing.assert_allclose(jump, p * A[i], atol=1e-12)
+        assert p > 0
+        vp2, p2 = analysis.moreau_impact(M, A, e, vp if e > 0 else vp + 0.1 * A[i], i)
+        assert p2 == 0.0 and np.array_equal(vp2, vp if e > 0 else vp + 0.1 * A[i])
+
+
+@pytest.mark.parametrize("e", [0.0, 0.6, 1.0])
+@pytest.mark.parametrize("wall", [1, 2])
+def test_kernel_impact_on_the_pair_is_moreaus_law(open_fmu, e, wall):
+    """The BacklashPair FMU, the object flying into a wall of the robot moving at constant speed:
+    the kernel's post-impact velocities are eq. (4)'s, and the object's is backlash_impact's."""
+    pair = open_fmu("BacklashPair")
+    v_obj, v_rob = (0.2, 0.9) if wall == 1 else (0.9, 0.2)
+    q2 = 0.0
+    q1 = q2 + 0.03 if wall == 1 else q2 + 0.07           # 3 cm from the wall it will hit (L = 0.1)
+    pair.initialize(parameters={"m1": M1, "m2": M2, "e": e, "L": 0.1, "q10": q1, "q20": q2,
+                                "v10": v_obj, "v20": v_rob})
+    r = simulate_plant(pair, 0.2, 0.01)
+    i = np.flatnonzero(r.time == r.impact_times()[0])[-1]
+    pre = np.array([r["v1_pre"][i], r["v2_pre"][i]])
+    post = np.array([r["v1"][i], r["v2"][i]])
+    expected, p = analysis.moreau_impact(np.diag([M1, M2]), A_BACKLASH, e, pre, wall - 1)
+    np.testing.assert_allclose(post, expected, atol=1e-12)
+    assert abs(post[0] - analysis.backlash_impact(v_obj, v_rob, M1, M2, e)) < 1e-12
+    assert abs(r[f"impulse_{'left' if wall == 1 else 'right'}"][i] - p) < 1e-12
+
+
+@pytest.mark.parametrize("e", [0.0, 0.6, 1.0])
+def test_one_impact_outcomes_fall_in_the_quadrants_of_app_b_and_c(e):
+    """Sampled outcomes of one impact (any flight time, any approaching robot velocity) lie in the
+    quadrant of their wall: [q, inf) x (-inf, v) for the right wall when v > 0, etc."""
+    rng = np.random.default_rng(7)
+    for _ in range(2000):
+        q, v = rng.normal(), rng.normal()
+        wall = int(rng.integers(1, 3))
+        dt = rng.exponential(1.0)
+        v_rob = v + (1 if wall == 1 else -1) * rng.exponential(2.0)     # approaching
+        a, b = q + v * dt, analysis.backlash_impact(v, v_rob, M1, M2, e)
+        assert analysis.backlash_reachable(q, v, a, b, wall)
+        side = (a >= q) if v > 0 else (a <= q)
+        assert side and ((b < v) if wall == 2 else (b > v))
+
+
+@pytest.mark.parametrize("e", [0.0, 0.6, 1.0])
+def test_the_lcp_solver_finds_the_quadrant_boundaries(e):
+    """Bisection on the target velocity b with the LCP of App. B (51), solved by the kernel's
+    Lemke: the boundary is b = v, for both walls."""
+    for v in (-1.3, 0.4, 2.0):
+        for wall in (1, 2):
+            lo, hi = v - 5.0, v + 5.0
+            inside_low = analysis.backlash_reachable_lcp(v, lo, M1, M2, e, wall)
+            assert inside_low == (wall == 2) and analysis.backlash_reachable_lcp(v, hi, M1, M2, e, wall) == (wall == 1)
+            for _ in range(60):
+                mid = 0.5 * (lo + hi)
+                if analysis.backlash_reachable_lcp(v, mid, M1, M2, e, wall) == inside_low:
+                    lo = mid
+                else:
+                    hi = mid
+            assert abs(0.5 * (lo + hi) - v) < 1e-12
+
+
+@pytest.mark.parametrize("e", [0.0, 0.6, 1.0])
+def test_every_target_of_a_grid_is_reached_in_at_most_three_impacts(e):
+    starts = [(0.5, -0.3), (-0.2, 0.8), (0.0, 0.0), (1.0, 1e-3)]
+    targets = [(a, b) for a in np.linspace(-2, 2, 9) for b in np.linspace(-2, 2, 9)]
+    for q, v in starts:
+        for a, b in targets:
+            plan = analysis.backlash_plan(q, v, a, b)
+            assert len(plan) <= 3
+            states = analysis.backlash_run_plan(q, v, plan, M1, M2, e)
+            qa, vb, _ = states[-1] if states else (q, v, None)
+            assert abs(qa - a) < 1e-12 and abs(vb - b) < 1e-12, (q, v, a, b)
+    # the detour of App. C: behind the object, it takes two impacts
+    assert len(analysis.backlash_plan(0.5, -0.3, 1.5, 0.2)) == 2
+
+
+def test_problem_1_two_ways_for_n_2():
+    """One impact from (q, v): the constrained equations in closed form (flight time
+    dt = (a - q)/v >= 0, robot velocity from the inverted impact law, approach condition) and a
+    forward shooting on (dt, v_robot) with scipy's least squares find the same inputs, and agree
+    on which targets are reachable."""
+    e = 0.6
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        q, v = rng.normal(), rng.normal()
+        a, b = rng.normal(), rng.normal()
+        for wall in (1, 2):
+            closed = analysis.backlash_reachable(q, v, a, b, wall)
+
+            def residual(x):
+                dt, v_rob = x
+                return [q + v * dt - a, analysis.backlash_impact(v, v_rob, M1, M2, e) - b]
+            sol = least_squares(residual, [abs(a - q) / max(abs(v), 1e-3), b], xtol=1e-15, ftol=1e-15, gtol=1e-15)
+            dt, v_rob = sol.x
+            shot = (np.max(np.abs(sol.fun)) < 1e-9 and dt >= -1e-12
+                    and ((v_rob > v) if wall == 1 else (v_rob < v)))
+            assert shot == closed, (q, v, a, b, wall)
+            if closed:
+                assert abs(dt - (a - q) / v) < 1e-9
+                assert abs(v_rob - analysis.backlash_robot_velocity(v, b, M1, M2, e)) < 1e-9
