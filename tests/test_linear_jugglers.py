@@ -128,3 +128,23 @@ def test_problem_1_two_ways_for_n_2():
             if closed:
                 assert abs(dt - (a - q) / v) < 1e-9
                 assert abs(v_rob - analysis.backlash_robot_velocity(v, b, M1, M2, e)) < 1e-9
+
+
+def test_steering_the_pair_to_targets_in_cosimulation():
+    """scenarios/backlash_steer.toml: each target (a, b) is reached to 1e-6, with as many impacts as
+    planned (one for the target ahead, two for each detour of App. C), and none else."""
+    from cosim.build import ROOT
+    from cosim.scenario import Scenario
+    sc = Scenario(ROOT / "scenarios" / "backlash_steer.toml")
+    r = sc.run()
+    checks = sc.evaluate(r)
+    assert all(c.passed for c in checks), [str(c) for c in checks]
+    located = r.at_events("plant", "impact")
+    assert len(located) == r["steer.impacts_planned"][-1] == r["plant.impacts"][-1] == 5
+    params = sc.data["components"]["steer"]["parameters"]
+    last_of_each = [located[0], located[2], located[4]]
+    for (t, row), a, b in zip(last_of_each, params["targets_a"], params["targets_b"]):
+        assert abs(r["plant.q1"][row] - a) < 1e-6 and abs(r["plant.v1"][row] - b) < 1e-6
+    # between impacts the object never touches the robot
+    flight = r.side == 0
+    assert min(r["plant.gap_left"][flight].min(), r["plant.gap_right"][flight].min()) > 0
