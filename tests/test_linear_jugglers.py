@@ -148,3 +148,73 @@ def test_steering_the_pair_to_targets_in_cosimulation():
     # between impacts the object never touches the robot
     flight = r.side == 0
     assert min(r["plant.gap_left"][flight].min(), r["plant.gap_right"][flight].min()) > 0
+
+
+TH1, TH2, E_PLATES = 0.9, 2.2, 0.5
+
+
+def jacobian_fd(fun, x, h=1e-6):
+    x = np.asarray(x, dtype=float)
+    cols = []
+    for j in range(len(x)):
+        dx = np.zeros_like(x)
+        dx[j] = h
+        cols.append((np.asarray(fun(x + dx)) - np.asarray(fun(x - dx))) / (2 * h))
+    return np.column_stack(cols)
+
+
+def test_eq19_is_the_jacobian_of_the_two_impact_map():
+    """The composition of two impacts of eq. (4) (plate 2, then plate 1), differentiated by finite
+    differences in the plates' pre-impact velocities x4, is eq. (19); columns 1 and 4 are zero
+    (plate 1 is not struck first, plate 2 not second)."""
+    M, A, _ = analysis.plate_pusher_matrices(TH1, TH2)
+    v1 = np.array([0.2, -0.1])
+    x4 = np.array([0.0, 1.5, 1.2, 0.0])            # both impacts approach: A^2 q'- < 0, A^1 q'- < 0
+
+    def v3(x):
+        return analysis.impact_sequence(M, A, E_PLATES, v1, [x[0:2], x[2:4]], [1, 0], 2)
+    J = jacobian_fd(v3, x4)
+    np.testing.assert_allclose(J, analysis.plate_pusher_eq19(TH1, TH2, E_PLATES), atol=1e-9)
+    np.testing.assert_allclose(J[:, [0, 3]], 0.0, atol=1e-12)
+
+
+def two_impact_run(open_fmu, w1, w2):
+    """The PlatePusher FMU: the puck at rest at the origin; plate 2 (velocity w2) strikes it,
+    then plate 1 (velocity w1) does; returns the puck's velocity after the two impacts."""
+    plates = open_fmu("PlatePusher")
+    plates.initialize(parameters={"theta1": TH1, "theta2": TH2, "e": E_PLATES, "vx0": 0.2, "vy0": -0.1,
+                                  "zeta10": -0.6, "zeta20": -0.1, "w10": w1, "w20": w2})
+    r = simulate_plant(plates, 1.5, 0.05, outputs=["vx", "vy", "impulse_plate1", "impulse_plate2"])
+    located = r.impact_times()
+    assert len(located) == 2, located
+    first = np.flatnonzero(r.time == located[0])[-1]
+    assert r["impulse_plate2"][first] > 0 and r["impulse_plate1"][first] == 0.0   # plate 2 first
+    return np.array([r["vx"][-1], r["vy"][-1]])
+
+
+def test_eq19_against_finite_differences_of_the_simulated_two_impact_map(open_fmu):
+    """The same Jacobian from the FMU: each plate moves at a constant velocity, so a change of
+    plate 1's velocity is a change of zeta1'(2) and zeta1'(3) together: the finite difference is
+    column 1 + column 3 of eq. (19), and plate 2's is column 2 + column 4."""
+    J19 = analysis.plate_pusher_eq19(TH1, TH2, E_PLATES)
+    w1, w2, h = 1.2, 1.5, 1e-5
+    d1 = (two_impact_run(open_fmu, w1 + h, w2) - two_impact_run(open_fmu, w1 - h, w2)) / (2 * h)
+    d2 = (two_impact_run(open_fmu, w1, w2 + h) - two_impact_run(open_fmu, w1, w2 - h)) / (2 * h)
+    np.testing.assert_allclose(d1, J19[:, 0] + J19[:, 2], atol=1e-6)
+    np.testing.assert_allclose(d2, J19[:, 1] + J19[:, 3], atol=1e-6)
+
+
+def test_lemma4_one_impact_reachable_set_has_empty_interior():
+    """Lemma 4: from (q1, v1+), one impact reaches (q1 + v1+ dt, v2+(zeta')): a map of the flight
+    time and of the struck plate's velocity into R^4, of rank at most 2: no interior."""
+    M, A, _ = analysis.plate_pusher_matrices(TH1, TH2)
+    q1, v1 = np.array([0.1, 0.3]), np.array([0.2, -0.1])
+    for plate in (0, 1):
+        def reach(x):
+            dt, w = x
+            robot = np.array([w, 0.0]) if plate == 0 else np.array([0.0, w])
+            v2 = analysis.impact_sequence(M, A, E_PLATES, v1, [robot], [plate], 2)
+            return np.concatenate([q1 + v1 * dt, v2])
+        for dt, w in ((0.3, 1.4), (1.0, 2.0)):
+            J = jacobian_fd(reach, [dt, w])
+            assert np.linalg.matrix_rank(J, tol=1e-8) == 2
