@@ -240,3 +240,40 @@ def plate_pusher_matrices(theta1, theta2, m1=1.0, m2=1.0, m3=1.0, L1=0.0, L2=0.0
     A = np.array([[math.cos(theta1), math.sin(theta1), -1.0, 0.0], [math.cos(theta2), math.sin(theta2), 0.0, -1.0]])
     B = np.array([L1 * math.cos(theta1), -L2 * math.cos(theta2)])
     return np.diag([m3, m3, m1, m2]), A, B
+
+
+def plot_backlash_reachable(q, v, m1, m2, e, path, samples: int = 3000, seed: int = 0):
+    """Fig. 4 of the paper for one initial state (q, v): the one-impact reachable quadrants of the
+    right wall (b < v) and the left wall (b > v) on the side of the motion, drawn with outcomes of
+    random flights and approaching robot velocities, and the points reached in two impacts (the
+    detour of App. C covers the other side)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    rng = np.random.default_rng(seed)
+    fig, ax = plt.subplots(figsize=(6.0, 5.0))
+    for wall, colour in ((2, "tab:blue"), (1, "tab:orange")):
+        dt = rng.exponential(1.0, samples)
+        v_rob = v + (1 if wall == 1 else -1) * rng.exponential(1.5, samples)
+        ax.plot(q + v * dt, backlash_impact(v, v_rob, m1, m2, e), ".", ms=1.5, color=colour,
+                label=f"one impact, {'left' if wall == 1 else 'right'} wall (constraint {wall})")
+    two = []
+    for _ in range(samples):
+        a, b = rng.normal(q, 2.0), rng.normal(v, 2.0)
+        if len(backlash_plan(q, v, a, b)) == 2:
+            two.append((a, b))
+    if two:
+        ax.plot(*np.array(two).T, ".", ms=1.5, color="0.6", label="two impacts (App. C's detour)")
+    ax.plot([q], [v], "k*", ms=10)
+    ax.annotate("  (q1, v1+)", (q, v), fontsize=8)
+    ax.axhline(v, color="k", lw=0.6)
+    ax.axvline(q, color="k", lw=0.6)
+    ax.set_xlabel("position at the next impact q1")
+    ax.set_ylabel("post-impact velocity v+")
+    ax.set_title(f"Impacting pair, reachable sets (m1 = {m1}, m2 = {m2}, e = {e})", fontsize=10)
+    ax.legend(fontsize=7, loc="lower left", markerscale=6)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -24,7 +24,7 @@ from .spec import SpecError
 
 FMU_DIR = ROOT / "fmus"
 SCENARIO_DIR = ROOT / "scenarios"
-FLAGSHIP = ["billiard_pentagon.toml", "juggler1d_deadbeat.toml"]
+FLAGSHIP = ["billiard_pentagon.toml", "juggler1d_deadbeat.toml", "backlash_steer.toml"]
 
 
 class Progress:
@@ -246,6 +246,11 @@ def cmd_demo(args) -> int:
                          f"{result.steps} steps, {result.rollbacks} rollbacks, {len(result.events)} events, "
                          f"{result.wall_time:.3f} s wall")
             lines += [f"- {c}" for c in checks] + [""]
+    from .analysis import plot_backlash_reachable
+    for v in (0.5, -0.5):
+        name = f"backlash_reachable_{'pos' if v > 0 else 'neg'}.png"
+        plot_backlash_reachable(0.0, v, 0.3, 1.7, 0.6, out / name)
+        lines.append(f"Reachable sets of the impacting pair (Fig. 4 of brogliato-mabrouk-zavalario 2006): {name}")
     (out / "summary.md").write_text("\n".join(lines) + "\n")
     print(f"wrote {out / 'summary.md'}")
     return 0

@@ -218,3 +218,8 @@ def test_lemma4_one_impact_reachable_set_has_empty_interior():
         for dt, w in ((0.3, 1.4), (1.0, 2.0)):
             J = jacobian_fd(reach, [dt, w])
             assert np.linalg.matrix_rank(J, tol=1e-8) == 2
+
+
+def test_reachable_set_plot_like_fig4(tmp_path):
+    path = analysis.plot_backlash_reachable(0.0, -0.5, M1, M2, 0.6, tmp_path / "fig4.png", samples=500)
+    assert path.stat().st_size > 20_000
