@@ -134,14 +134,15 @@ def lcp(Mat, q) -> tuple[np.ndarray, np.ndarray]:
     return z, w
 
 
-def moreau_impact(M, A, e: float, v_pre, i: int) -> tuple[np.ndarray, float]:
+def moreau_impact(M, A, e: float, v_pre, i: int, affine: bool = False) -> tuple[np.ndarray, float]:
     """Eq. (4), a simple impact on constraint i: (q'+, p). If A^i q'- < 0,
     q'+ = q'- - (1 + e) (A^i q'-) / (A^i M^-1 A^iT) M^-1 A^iT and p = -(1 + e) A^i q'- / (A^i M^-1 A^iT)
-    >= 0; otherwise nothing jumps (p = 0)."""
+    >= 0; otherwise nothing jumps (p = 0). With `affine`, the first formula whatever the sign: the
+    affine branch that planners invert (they check the approach afterwards)."""
     M, A, v = np.atleast_2d(M).astype(float), np.atleast_2d(A).astype(float), np.asarray(v_pre, dtype=float)
     a = A[i]
     w = a @ v
-    if w >= 0:
+    if w >= 0 and not affine:
         return v.copy(), 0.0
     Minv_a = np.linalg.solve(M, a)
     p = -(1 + e) * w / (a @ Minv_a)
@@ -216,13 +217,13 @@ def backlash_run_plan(q, v, plan, m1, m2, e):
     return states
 
 
-def impact_sequence(M, A, e, v_object, robot_pre, sequence, n_object):
+def impact_sequence(M, A, e, v_object, robot_pre, sequence, n_object, affine: bool = False):
     """The object's velocity after a sequence of simple impacts (eqs. 7-14): at impact k the
     constraint sequence[k] is struck with the robot's pre-impact velocity robot_pre[k] (the
     robot's velocities are inputs, x4 of the paper); the object keeps its velocity in between."""
     v1 = np.asarray(v_object, dtype=float)
     for i, v2 in zip(sequence, robot_pre):
-        post, _ = moreau_impact(M, A, e, np.concatenate([v1, np.asarray(v2, dtype=float)]), i)
+        post, _ = moreau_impact(M, A, e, np.concatenate([v1, np.asarray(v2, dtype=float)]), i, affine)
         v1 = post[:n_object]
     return v1
 

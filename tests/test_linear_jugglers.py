@@ -223,3 +223,20 @@ def test_lemma4_one_impact_reachable_set_has_empty_interior():
 def test_reachable_set_plot_like_fig4(tmp_path):
     path = analysis.plot_backlash_reachable(0.0, -0.5, M1, M2, 0.6, tmp_path / "fig4.png", samples=500)
     assert path.stat().st_size > 20_000
+
+
+def test_plates_steer_the_puck_to_a_target_velocity_in_two_planned_impacts():
+    """scenarios/plate_pusher_two_impacts.toml: plate 2 strikes at t2 = 0.5 s, plate 1 at t3 = 1 s,
+    with the velocities the inverted two-impact map asks for; the puck leaves with the target
+    velocity to 1e-6 and nothing else touches it."""
+    from cosim.build import ROOT
+    from cosim.scenario import Scenario
+    sc = Scenario(ROOT / "scenarios" / "plate_pusher_two_impacts.toml")
+    r = sc.run()
+    checks = sc.evaluate(r)
+    assert all(c.passed for c in checks), [str(c) for c in checks]
+    located = r.at_events("plant", "impact")
+    np.testing.assert_allclose([t for t, _ in located], [0.5, 1.0], atol=1e-9)
+    first, second = (row for _, row in located)
+    assert r["plant.impulse_plate2"][first] > 0 and r["plant.impulse_plate1"][second] > 0
+    np.testing.assert_allclose([r["plant.vx"][-1], r["plant.vy"][-1]], [-0.1, 0.7], atol=1e-6)
