@@ -278,3 +278,47 @@ def plot_backlash_reachable(q, v, m1, m2, e, path, samples: int = 3000, seed: in
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def backlash_sequence_witness(q, v, a, b, walls, speed: float = 0.5):
+    """Problem 1 for the impacting pair and a given sequence of struck walls (i(2), ..., i(n)),
+    written as its constrained equations (Lemma 1): flight times dt_k >= 0 and post-impact
+    velocities v_k with, for each impact, v_k > v_{k-1} (left wall, 1) or v_k < v_{k-1} (right
+    wall, 2) (the approach condition through the impact law, which reaches any velocity on that
+    side), and q + sum_k v_{k-1} dt_k = a, v_{n-1} = b. Returns a witness [(dt_k, v_k)] or None.
+    The velocities are chosen on the sides the walls impose (intermediate ones at +-speed from
+    their predecessor, or through 0 when the displacement needs the other sign), then the flight
+    times solve the position equation."""
+    n = len(walls)
+    vel = [v]
+    for k, wall in enumerate(walls):
+        if k == n - 1:
+            nxt = b
+        else:
+            want = np.sign(a - q) * speed           # a velocity heading for a, if the wall allows it
+            ok = (want > vel[-1]) if wall == 1 else (want < vel[-1])
+            nxt = want if ok and want != 0 else vel[-1] + (speed if wall == 1 else -speed)
+        if not ((nxt > vel[-1]) if wall == 1 else (nxt < vel[-1])):
+            return None
+        vel.append(nxt)
+    # q + sum v_{k-1} dt_k = a with dt_k >= 0: put the displacement on one flight of the right sign
+    disp = a - q
+    flights = [0.0] * n
+    if disp != 0:
+        movers = [k for k in range(n) if vel[k] * disp > 0]
+        if not movers:
+            return None
+        flights[movers[0]] = disp / vel[movers[0]]
+    return list(zip(flights, vel[1:]))
+
+
+def backlash_reachable_in(q, v, a, b, max_impacts: int = 3):
+    """The impact sequences of at most max_impacts impacts (the m^(n-1) sequences of Lemma 1 for
+    each n) whose constrained equations have a solution."""
+    import itertools
+    found = []
+    for n in range(1, max_impacts + 1):
+        for walls in itertools.product((1, 2), repeat=n):
+            if backlash_sequence_witness(q, v, a, b, walls) is not None:
+                found.append(walls)
+    return found

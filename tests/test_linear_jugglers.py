@@ -240,3 +240,28 @@ def test_plates_steer_the_puck_to_a_target_velocity_in_two_planned_impacts():
     first, second = (row for _, row in located)
     assert r["plant.impulse_plate2"][first] > 0 and r["plant.impulse_plate1"][second] > 0
     np.testing.assert_allclose([r["plant.vx"][-1], r["plant.vy"][-1]], [-0.1, 0.7], atol=1e-6)
+
+
+@pytest.mark.parametrize("e", [0.0, 0.6, 1.0])
+def test_problem_1_by_the_constrained_equations_of_every_impact_sequence(e):
+    """Lemma 1: for each of the 2^(n-1) wall sequences (n - 1 <= 3 impacts) the constrained
+    equations are solved; each witness, run through the flight and impact maps (with the robot
+    velocities from the inverted impact law), lands on the target; every target of the grid has a
+    sequence (Lemma 7), and the one-impact sequences are exactly the App. B/C quadrants."""
+    starts = [(0.5, -0.3), (-0.2, 0.8), (1.0, 1e-3)]
+    targets = [(a, b) for a in np.linspace(-2, 2, 7) for b in np.linspace(-2, 2, 7)]
+    for q, v in starts:
+        for a, b in targets:
+            sequences = analysis.backlash_reachable_in(q, v, a, b)
+            assert sequences, (q, v, a, b)
+            for walls in sequences:
+                qk, vk = q, v
+                for wall, (dt, v_next) in zip(walls, analysis.backlash_sequence_witness(q, v, a, b, walls)):
+                    assert dt >= 0
+                    qk = qk + vk * dt
+                    v_rob = analysis.backlash_robot_velocity(vk, v_next, M1, M2, e)
+                    assert (v_rob > vk) if wall == 1 else (v_rob < vk)          # the wall approaches
+                    vk = analysis.backlash_impact(vk, v_rob, M1, M2, e)
+                assert abs(qk - a) < 1e-12 and abs(vk - b) < 1e-12
+            for wall in (1, 2):
+                assert ((wall,) in sequences) == analysis.backlash_reachable(q, v, a, b, wall)
