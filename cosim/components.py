@@ -68,6 +68,10 @@ class FMUComponent:
     # -- set-up and values
     def initialize(self, start_time: float, stop_time: float | None = None) -> None:
         self.fmu.initialize(parameters=self.parameters, start_time=start_time, stop_time=stop_time)
+        self.resume()
+
+    def resume(self) -> None:
+        """Takes the FMU as it is now (after initialize, or as a caller left it)."""
         self._events = None
         self._impacts_seen = self._event_outputs()[4] if self.native_events else 0
 
@@ -239,6 +243,9 @@ class BlockComponent:
         self.t = 0.0
         self._out = None
         self.bracket_steps = 0
+
+    def resume(self) -> None:
+        self._out = None
 
     def initialize(self, start_time: float, stop_time: float | None = None) -> None:
         self.t = start_time

@@ -270,14 +270,16 @@ class Master:
                     t_ev = min(t_ev, last[1])
         return t_ev
 
-    def run(self, start: float, stop: float, progress=None) -> Result:
+    def run(self, start: float, stop: float, progress=None, initialize: bool = True) -> Result:
+        """Runs from start to stop; with initialize=False the components go on from the state they
+        are in (set up by the caller)."""
         if not (math.isfinite(start) and math.isfinite(stop) and stop > start):
             raise ConfigError(f"time: start = {start}, stop = {stop}: stop must be after start")
         wall0 = _time.perf_counter()
         comps = list(self.components.values())
         eps = 1e-12 * max(1.0, abs(start), abs(stop))
         for c in comps:
-            c.initialize(start, stop)
+            c.initialize(start, stop) if initialize else c.resume()
         self.exchange()
         # the start is an event point for the blocks: they plan from the state the others start in
         events = [(start, name, "time") for name in self._time_event(comps, start - 2 * eps, start, eps)[1]]
@@ -373,8 +375,7 @@ def simulate_plant(fmu, stop: float, step: float, outputs: list[str] | None = No
             names.append(extra)
     master = Master({"plant": comp}, [], step, record=[f"plant.{n}" for n in names],
                     locate_events=locate_events, record_pre_events=False)
-    comp.initialize = lambda start, stop: None      # keep the state the caller set up
-    result = master.run(fmu.time, stop)
+    result = master.run(fmu.time, stop, initialize=False)
     result.names = names
     result.events = [(t, kind) for t, _, kind in result.events]
     return result

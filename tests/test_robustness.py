@@ -171,3 +171,14 @@ def test_too_many_contacts_are_refused_by_the_spec(tmp_path):
     spec.write_text("\n".join(lines))
     with pytest.raises(SpecError, match="17 contacts"):
         load_spec(spec)
+
+
+def test_a_second_run_from_the_state_left_logs_no_stale_impact(ball):
+    """simulate_plant goes on from the FMU's state: the impacts of an earlier run are not logged
+    again as new ones when the next event (a lift-off) comes."""
+    ball.initialize(parameters={"e": 0.5})
+    simulate_plant(ball, 3.0, 0.01)                 # 17 impacts, then at rest
+    ball.set("F", 0.0)
+    ball.set_input_derivative("F", 1, 20.0)
+    r = simulate_plant(ball, 4.0, 0.01)
+    assert [k for _, k in r.events] == ["detachment"]
