@@ -3,8 +3,7 @@
 
 void plant_mass(const double *p, const double *q, double *M) {
     (void)q;
-    M[0] = p[V_m]; M[1] = 0.0;
-    M[2] = 0.0;    M[3] = p[V_m];
+    mass_diagonal(M, (double[]){p[V_m], p[V_m]});
 }
 
 void plant_forces(const double *p, double t, const double *q, const double *v, const double *u, double *F) {

@@ -17,6 +17,12 @@ void plant_mass(const double *p, const double *q, double *M);
 void plant_forces(const double *p, double t, const double *q, const double *v, const double *u, double *F);
 /* gaps f (NC), Jacobian W = df/dq (NC x NQ), and (dW/dt) v (NC) */
 void plant_gaps(const double *p, const double *q, const double *v, double *f, double *W, double *Wdot_v);
+/* M = diag(d): most plants have a constant, diagonal mass matrix */
+static inline void mass_diagonal(double *M, const double *d) {
+    for (int i = 0; i < NQ; i++)
+        for (int k = 0; k < NQ; k++) M[i * NQ + k] = i == k ? d[i] : 0.0;
+}
+
 #if HAS_PLANT_OUTPUTS
 /* the plant's own outputs (its spec's [[outputs]]) written into r */
 void plant_outputs(double *r, const double *q, const double *v);

@@ -3,8 +3,7 @@
 
 void plant_mass(const double *p, const double *q, double *M) {
     (void)q;
-    M[0] = p[V_m1]; M[1] = 0.0;
-    M[2] = 0.0;     M[3] = p[V_m2];
+    mass_diagonal(M, (double[]){p[V_m1], p[V_m2]});
 }
 
 void plant_forces(const double *p, double t, const double *q, const double *v, const double *u, double *F) {

@@ -4,11 +4,7 @@
 
 void plant_mass(const double *p, const double *q, double *M) {
     (void)q;
-    for (int i = 0; i < 16; i++) M[i] = 0.0;
-    M[0] = p[V_m3];
-    M[5] = p[V_m3];
-    M[10] = p[V_m1];
-    M[15] = p[V_m2];
+    mass_diagonal(M, (double[]){p[V_m3], p[V_m3], p[V_m1], p[V_m2]});
 }
 
 void plant_forces(const double *p, double t, const double *q, const double *v, const double *u, double *F) {
