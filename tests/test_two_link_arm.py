@@ -60,3 +60,52 @@ def test_impact_loses_the_energy_of_eq_4_and_jumps_the_tangent_as_eq_36(open_fmu
     assert abs((yd_post - yd_pre) + (1 + en) * yd_pre) < 1e-12
     assert abs((xd_post - xd_pre) - (1 + en) * Mt[0, 1] / Mt[1, 1] * yd_pre) < 1e-12
     assert abs(Mt[0, 1]) > 0.01                      # the coupling the paper's analysis is about
+
+
+def pdplus_block(**kw):
+    import importlib.util
+    from cosim.build import ROOT
+    spec = importlib.util.spec_from_file_location("arm_pdplus", ROOT / "controllers" / "arm_pdplus.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.ArmPDPlus(**kw)
+
+
+@pytest.mark.parametrize("state", [(0.9, -1.6, 0.3, -0.2), (0.4, 1.1, -1.0, 2.0)])
+def test_the_controllers_task_model_is_the_plants(open_fmu, state):
+    """Two implementations of the arm's dynamics, C in the FMU and Python in the PD+ block: the
+    FMU's accelerations (fmi2GetRealOutputDerivatives) under a torque satisfy the block's
+    joint model M th'' + C th' + G = tau and its task model M_t q'' + C_t q' + g_t = J^-T tau."""
+    th1, th2, w1, w2 = state
+    tau = np.array([1.3, -0.4])
+    arm = open_fmu("TwoLinkArm")
+    arm.initialize(parameters={"theta10": th1, "theta20": th2, "omega10": w1, "omega20": w2, "tau1": tau[0],
+                               "tau2": tau[1]})
+    acc = np.array([arm.output_derivative("omega1"), arm.output_derivative("omega2")])
+    block = pdplus_block()
+    th, om = np.array([th1, th2]), np.array([w1, w2])
+    M, C, G, J, Jd = block.joint_model(th, om)
+    np.testing.assert_allclose(M @ acc + C @ om + G, tau, atol=1e-12)
+    Ji = np.linalg.inv(J)
+    Mt, Ct, gt = Ji.T @ M @ Ji, Ji.T @ (C - M @ Ji @ Jd) @ Ji, Ji.T @ G
+    qdd, qd = J @ acc + Jd @ om, J @ om
+    np.testing.assert_allclose(Mt @ qdd + Ct @ qd + gt, Ji.T @ tau, atol=1e-12)
+    # and C_t is Christoffel-consistent: d/dt M_t - 2 C_t is skew (by finite differences along the motion)
+    h = 1e-6
+    Mt_of = lambda x: (lambda M_, J_: np.linalg.inv(J_).T @ M_ @ np.linalg.inv(J_))(*[block.joint_model(x, om)[k] for k in (0, 3)])
+    dMt = (Mt_of(th + h * om) - Mt_of(th - h * om)) / (2 * h)
+    S = dMt - 2 * Ct
+    np.testing.assert_allclose(S + S.T, 0.0, atol=1e-6)
+
+
+def test_pdplus_tracks_the_lifted_circle_in_free_motion(fmus):
+    """scenarios/arm_free_pdplus.toml: U_nc alone, no impact, V of eq. (17) decreasing."""
+    from cosim.build import ROOT
+    from cosim.scenario import Scenario
+    sc = Scenario(ROOT / "scenarios" / "arm_free_pdplus.toml")
+    r = sc.run()
+    checks = sc.evaluate(r)
+    assert all(c.passed for c in checks), [str(c) for c in checks]
+    V = r["pd.V"]
+    k = [np.searchsorted(r.time, t) for t in (1.0, 3.0, 5.0, 7.0, 9.0, 11.0)]
+    assert all(V[a] > V[b] for a, b in zip(k, k[1:]))

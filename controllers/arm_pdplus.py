@@ -1,0 +1,72 @@
+"""The PD+ (Paden-Panja) law of bourgeot-brogliato-2005 eq. (18), free-motion part U_nc, for the
+TwoLinkArm plant, in the coordinates q = (y, x) of the end effector (Sec. 5: the normal
+coordinate first):
+
+    T(q) u = U_nc = M(q) q''_d + C(q, q') q'_d + g(q) - gamma1 (q - q_d) - gamma2 (q' - q'_d),
+
+with the task-space dynamics M(q) = J^-T M_theta J^-1, C(q, q') = J^-T (C_theta - M_theta J^-1 J') J^-1
+(C_theta the Christoffel matrix, so that M' - 2 C is skew and V of eq. (17),
+V = 1/2 q~'^T M q~' + 1/2 gamma1 q~^T q~, decreases), g(q) = J^-T g_theta, and the joint torques
+tau = J^T U_nc (J = d(y, x)/d(theta1, theta2)). The desired motion is the circle
+x_d = xc + r cos(2 pi t / P), y_d = yc + r sin(2 pi t / P) of issue 6 (xc = 0.65, r = 0.1,
+P = 10 s; yc = 0 puts its lower half under the ground). The supervisor of the transition and
+constrained phases (Fig. 8) is not here yet: this is the law it switches from.
+"""
+import math
+
+import numpy as np
+
+from cosim.block import Block
+
+
+class ArmPDPlus(Block):
+    inputs = {"theta1": 0.0, "theta2": 0.0, "omega1": 0.0, "omega2": 0.0}
+    outputs = ("tau1", "tau2", "x_d", "y_d", "error", "V")
+    parameters = {"l1": 0.5, "l2": 0.5, "m1": 1.0, "m2": 1.0, "I1": 1.0, "I2": 1.0, "g": 9.8,
+                  "gamma1": 8.0, "gamma2": 7.0, "xc": 0.65, "yc": 0.0, "r": 0.1, "P": 10.0}
+    units = {"theta1": "rad", "theta2": "rad", "omega1": "rad/s", "omega2": "rad/s", "tau1": "N.m", "tau2": "N.m",
+             "x_d": "m", "y_d": "m", "error": "m", "V": "J"}
+
+    def desired(self, t):
+        """(q_d, q_d', q_d'') in q = (y, x)."""
+        w = 2 * math.pi / self.P
+        c, s = math.cos(w * t), math.sin(w * t)
+        return (np.array([self.yc + self.r * s, self.xc + self.r * c]),
+                np.array([self.r * w * c, -self.r * w * s]),
+                np.array([-self.r * w * w * s, -self.r * w * w * c]))
+
+    def joint_model(self, th, om):
+        """M_theta, the Christoffel C_theta, g_theta, J and J' at (theta, theta')."""
+        l1, l2, m1, m2 = self.l1, self.l2, self.m1, self.m2
+        c2 = math.cos(th[1])
+        M22 = self.I2 + m2 * l2 * l2 / 4
+        M12 = M22 + m2 * l1 * l2 * c2 / 2
+        M11 = m1 * l1 * l1 / 4 + self.I1 + self.I2 + m2 * (l1 * l1 + l2 * l2 / 4 + l1 * l2 * c2)
+        M = np.array([[M11, M12], [M12, M22]])
+        h = -m2 * l1 * l2 * math.sin(th[1]) / 2
+        C = np.array([[h * om[1], h * (om[0] + om[1])], [-h * om[0], 0.0]])
+        a, w12 = th[0] + th[1], om[0] + om[1]
+        c1, s1, c12, s12 = math.cos(th[0]), math.sin(th[0]), math.cos(a), math.sin(a)
+        G = self.g * np.array([l1 * c1 * (m2 + m1 / 2) + m2 * l2 * c12 / 2, m2 * l2 * c12 / 2])
+        J = np.array([[l1 * c1 + l2 * c12, l2 * c12], [-(l1 * s1 + l2 * s12), -l2 * s12]])
+        Jd = np.array([[-l1 * s1 * om[0] - l2 * s12 * w12, -l2 * s12 * w12],
+                       [-(l1 * c1 * om[0] + l2 * c12 * w12), -l2 * c12 * w12]])
+        return M, C, G, J, Jd
+
+    def output(self, t, u):
+        th = np.array([u["theta1"], u["theta2"]])
+        om = np.array([u["omega1"], u["omega2"]])
+        M, C, G, J, Jd = self.joint_model(th, om)
+        Ji = np.linalg.inv(J)
+        Mt = Ji.T @ M @ Ji
+        Ct = Ji.T @ (C - M @ Ji @ Jd) @ Ji
+        gt = Ji.T @ G
+        q = np.array([self.l1 * math.sin(th[0]) + self.l2 * math.sin(th[0] + th[1]),
+                      self.l1 * math.cos(th[0]) + self.l2 * math.cos(th[0] + th[1])])
+        qd_, vd, ad = self.desired(t)
+        v = J @ om
+        e, ed = q - qd_, v - vd
+        U = Mt @ ad + Ct @ vd + gt - self.gamma1 * e - self.gamma2 * ed
+        tau = J.T @ U
+        return {"tau1": tau[0], "tau2": tau[1], "x_d": qd_[1], "y_d": qd_[0], "error": float(np.hypot(*e)),
+                "V": float(0.5 * ed @ Mt @ ed + 0.5 * self.gamma1 * e @ e)}
