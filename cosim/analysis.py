@@ -88,6 +88,9 @@ def lemma7_robot_velocity(M1, M2, grad1, grad2, e, q1_post_wanted, q1_pre):
     with q1'*(k)."""
     M1, g1, g2, Mbar, curly = _lemma3_parts(M1, M2, grad1, grad2)
     coupling = g1 @ Mbar @ g2.T
+    if np.linalg.matrix_rank(coupling) < coupling.shape[0]:
+        raise ValueError(f"Lemma 7 needs grad1 Mbar grad2^T of full row rank ({coupling.shape[0]}); it has rank "
+                         f"{np.linalg.matrix_rank(coupling)}: no robot velocity gives every object velocity")
     rhs = M1 @ (np.atleast_1d(q1_post_wanted) + ((1 + e) * curly - np.eye(M1.shape[0])) @ np.atleast_1d(q1_pre)) / (1 + e)
     return -np.linalg.pinv(coupling) @ rhs
 
@@ -164,9 +167,22 @@ def backlash_robot_velocity(v_object, v_wanted, m1, m2, e):
 def backlash_reachable(q, v, a, b, constraint: int) -> bool:
     """App. B/C: (a, b) is reached from (q, v) in one impact on `constraint` iff the object gets
     to a by flying (a on the side of its motion, or a = q) and b is on the side the wall pushes:
-    b < v for the right wall (2), b > v for the left wall (1)."""
-    ahead = (a - q) * v > 0 or a == q
+    b < v for the right wall (2), b > v for the left wall (1). An object in motion cannot be
+    struck again where it is at once: the robot's force is bounded (no impulsive control)."""
+    ahead = (a - q) * v > 0 or (a == q and v == 0)      # a flight of positive duration gets there
     return ahead and (b < v if constraint == 2 else b > v)
+
+
+def backlash_lcp(v, b, m1, m2, e, constraint: int) -> tuple[float, float]:
+    """(robot velocity x*, multiplier mu) of the least-squares problem of App. B (51) for the
+    velocity part: min 1/2 (k x + (1 - k) v - b)^2 subject to the approach s (v - x) >= 0
+    (s = 1 right wall, -1 left wall), k = (1 + e) m2/(m1 + m2). Its KKT conditions are the LCP
+    w = mu / k^2 + s (v - b) / k, 0 <= mu _|_ w >= 0, solved by the kernel's Lemke; then
+    x* = (b - (1 - k) v - s mu / k) / k."""
+    k = (1 + e) * m2 / (m1 + m2)
+    s = 1.0 if constraint == 2 else -1.0
+    mu, _ = lcp([[1.0 / k ** 2]], [s * (v - b) / k])
+    return (b - (1 - k) * v - s * mu[0] / k) / k, float(mu[0])
 
 
 def backlash_reachable_lcp(v, b, m1, m2, e, constraint: int) -> bool:
@@ -175,10 +191,7 @@ def backlash_reachable_lcp(v, b, m1, m2, e, constraint: int) -> bool:
     reachable iff mu = 0 (the unconstrained least-squares robot velocity strikes, i.e. approaches).
     min 1/2 (k x + (1 - k) v - b)^2 over the robot velocity x, s (v - x) >= 0 (s = 1 for the right
     wall, -1 for the left), k = (1 + e) m2/(m1 + m2): LCP  w = mu / k^2 + s (v - b) / k."""
-    k = (1 + e) * m2 / (m1 + m2)
-    s = 1.0 if constraint == 2 else -1.0
-    mu, _ = lcp([[1.0 / k ** 2]], [s * (v - b) / k])
-    return bool(mu[0] == 0.0) and b != v
+    return backlash_lcp(v, b, m1, m2, e, constraint)[1] == 0.0 and b != v
 
 
 def backlash_plan(q, v, a, b, away: float = 0.5, tau: float = 0.2):
@@ -191,7 +204,7 @@ def backlash_plan(q, v, a, b, away: float = 0.5, tau: float = 0.2):
         return 2 if v_to < v_from else 1
     if a == q and b == v:
         return []
-    if (a - q) * v > 0 or a == q:
+    if (a - q) * v > 0 or (a == q and v == 0):
         if b != v:
             return [(wall(v, b), a, b)]
         # a is ahead but b is the velocity it has: strike it on the way, and at a back to b
@@ -280,36 +293,88 @@ def plot_backlash_reachable(q, v, m1, m2, e, path, samples: int = 3000, seed: in
     return path
 
 
-def backlash_sequence_witness(q, v, a, b, walls, speed: float = 0.5):
+def _between(lo: float, hi: float, step: float = 0.5) -> float:
+    """A point strictly inside the open interval (lo, hi), either end possibly infinite."""
+    if lo == -np.inf and hi == np.inf:
+        return 0.0
+    if lo == -np.inf:
+        return hi - step
+    if hi == np.inf:
+        return lo + step
+    return 0.5 * (lo + hi)
+
+
+def backlash_sequence_witness(q, v, a, b, walls, dwell: float = 0.1):
     """Problem 1 for the impacting pair and a given sequence of struck walls (i(2), ..., i(n)),
-    written as its constrained equations (Lemma 1): flight times dt_k >= 0 and post-impact
-    velocities v_k with, for each impact, v_k > v_{k-1} (left wall, 1) or v_k < v_{k-1} (right
-    wall, 2) (the approach condition through the impact law, which reaches any velocity on that
-    side), and q + sum_k v_{k-1} dt_k = a, v_{n-1} = b. Returns a witness [(dt_k, v_k)] or None.
-    The velocities are chosen on the sides the walls impose (intermediate ones at +-speed from
-    their predecessor, or through 0 when the displacement needs the other sign), then the flight
-    times solve the position equation."""
+    written as its constrained equations (Lemma 1): flight velocities v_0 = v, v_1, ..., v_{n-1}
+    with v_j > v_{j-1} for a left wall (1), v_j < v_{j-1} for a right wall (2) (the approach
+    condition through the impact law, which reaches any velocity on that side), v_n = b, and
+    flight times dt_j > 0 with q + sum_j v_j dt_j = a. Returns a witness [(dt_j, v_{j+1})] or None.
+
+    Exact. Backwards, the velocities from which the rest of the sequence still ends on b form an
+    open half-line B_j; forwards, any velocity on the wall's side of the last one is reachable. A
+    sequence is feasible iff v lies in B_0 and the flights can carry the displacement: some flight
+    can have the sign of a - q (both signs, on two flights, when a = q and v != 0)."""
     n = len(walls)
-    vel = [v]
-    for k, wall in enumerate(walls):
-        if k == n - 1:
-            nxt = b
-        else:
-            want = np.sign(a - q) * speed           # a velocity heading for a, if the wall allows it
-            ok = (want > vel[-1]) if wall == 1 else (want < vel[-1])
-            nxt = want if ok and want != 0 else vel[-1] + (speed if wall == 1 else -speed)
-        if not ((nxt > vel[-1]) if wall == 1 else (nxt < vel[-1])):
-            return None
-        vel.append(nxt)
-    # q + sum v_{k-1} dt_k = a with dt_k >= 0: put the displacement on one flight of the right sign
     disp = a - q
-    flights = [0.0] * n
+    back = [None] * n                          # B_j as (lo, hi), j = 0 .. n-1
+    lo, hi = (-np.inf, b) if walls[-1] == 1 else (b, np.inf)
+    back[n - 1] = (lo, hi)
+    for j in range(n - 2, -1, -1):
+        lo, hi = (-np.inf, back[j + 1][1]) if walls[j] == 1 else (back[j + 1][0], np.inf)
+        back[j] = (lo, hi)
+    if not back[0][0] < v < back[0][1]:
+        return None
+
+    def build(signs):                          # signs: {flight j: wanted sign of v_j}
+        vel = [v]
+        for j in range(1, n):
+            lo, hi = (vel[-1], np.inf) if walls[j - 1] == 1 else (-np.inf, vel[-1])
+            lo, hi = max(lo, back[j][0]), min(hi, back[j][1])
+            if j in signs:
+                lo, hi = (max(lo, 0.0), hi) if signs[j] > 0 else (lo, min(hi, 0.0))
+            if not lo < hi:
+                return None
+            vel.append(_between(lo, hi))
+        return vel
+
+    def flights(vel, movers):
+        others = [j for j in range(n) if j not in movers]
+        for d in (dwell, dwell * 1e-2, dwell * 1e-4):
+            rest = disp - sum(vel[j] * d for j in others)
+            dt = [d] * n
+            if len(movers) == 1:
+                (m,) = movers
+                dt[m] = rest / vel[m]
+            else:                              # a = q: one positive and one negative flight
+                p, m = movers
+                dt[p] = 1.0
+                dt[m] = (rest - vel[p]) / vel[m]
+            if all(x > 0 for x in dt):
+                return dt
+        return None
+
     if disp != 0:
-        movers = [k for k in range(n) if vel[k] * disp > 0]
+        sign = 1.0 if disp > 0 else -1.0
+        options = [({}, [0])] if v * sign > 0 else []
+        options += [({j: sign}, [j]) for j in range(1, n)]
+    elif v == 0 and n == 1:
+        options = [({}, [])]
+    else:
+        options = [({j: 1.0, k: -1.0}, [j, k]) for j in range(n) for k in range(n) if j != k]
+    for signs, movers in options:
+        wanted = {j: s for j, s in signs.items() if j > 0}
+        if 0 in signs and signs[0] * v <= 0:
+            continue
+        vel = build(wanted)
+        if vel is None:
+            continue
         if not movers:
-            return None
-        flights[movers[0]] = disp / vel[movers[0]]
-    return list(zip(flights, vel[1:]))
+            return [(dwell, b)] if disp == 0 else None
+        dt = flights(vel, movers)
+        if dt is not None:
+            return list(zip(dt, vel[1:] + [b]))
+    return None
 
 
 def backlash_reachable_in(q, v, a, b, max_impacts: int = 3):

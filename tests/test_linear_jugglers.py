@@ -257,7 +257,7 @@ def test_problem_1_by_the_constrained_equations_of_every_impact_sequence(e):
             for walls in sequences:
                 qk, vk = q, v
                 for wall, (dt, v_next) in zip(walls, analysis.backlash_sequence_witness(q, v, a, b, walls)):
-                    assert dt >= 0
+                    assert dt > 0
                     qk = qk + vk * dt
                     v_rob = analysis.backlash_robot_velocity(vk, v_next, M1, M2, e)
                     assert (v_rob > vk) if wall == 1 else (v_rob < vk)          # the wall approaches
@@ -265,3 +265,44 @@ def test_problem_1_by_the_constrained_equations_of_every_impact_sequence(e):
                 assert abs(qk - a) < 1e-12 and abs(vk - b) < 1e-12
             for wall in (1, 2):
                 assert ((wall,) in sequences) == analysis.backlash_reachable(q, v, a, b, wall)
+
+
+def _sequence_feasible_on_a_grid(q, v, a, b, walls):
+    """Brute force for Problem 1 with a fixed wall sequence: every combination of intermediate
+    velocities on a grid that avoids the sample values, the approach condition at each wall, and
+    whether positive flight times can carry a - q (the open cone spanned by the velocities)."""
+    import itertools
+    grid = np.arange(-3.0, 3.0, 0.1) + 0.05
+    for middle in itertools.product(grid, repeat=len(walls) - 1):
+        vel = [v, *middle, b]
+        if not all((vel[j + 1] > vel[j]) if w == 1 else (vel[j + 1] < vel[j]) for j, w in enumerate(walls)):
+            continue
+        flights = vel[:-1]
+        disp = a - q
+        if (disp > 0 and max(flights) > 0) or (disp < 0 and min(flights) < 0) \
+                or (disp == 0 and (max(flights) > 0 > min(flights) or not any(flights))):
+            return True
+    return False
+
+
+def test_problem_1_sequence_witness_agrees_with_a_brute_force_search():
+    """The exact backward-interval construction and a grid search over the intermediate
+    velocities decide the same sequences feasible (values on a 0.5 lattice, grid off it, so the
+    grid meets every open interval the construction allows), and every witness has dt > 0."""
+    rng = np.random.default_rng(7)
+    agree = 0
+    for _ in range(150):
+        q, v, a, b = (rng.integers(-4, 5, size=4) * 0.5)
+        for n in (1, 2, 3):
+            walls = tuple(int(w) for w in rng.integers(1, 3, size=n))
+            witness = analysis.backlash_sequence_witness(q, v, a, b, walls)
+            assert (witness is not None) == _sequence_feasible_on_a_grid(q, v, a, b, walls), (q, v, a, b, walls)
+            if witness is not None:
+                vel = [v] + [vn for _, vn in witness]
+                assert all(dt > 0 for dt, _ in witness) and vel[-1] == b
+                assert abs(q + sum(vk * dt for vk, (dt, _) in zip(vel, witness)) - a) < 1e-12
+                agree += 1
+    assert agree > 100
+    # the two cases review found wrongly refused
+    assert analysis.backlash_sequence_witness(0, -1, 1, 2, (1, 2)) is not None
+    assert analysis.backlash_sequence_witness(0, 1, 1, 0.2, (2, 1)) is not None
