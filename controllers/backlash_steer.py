@@ -9,6 +9,8 @@ dt = (p - q1)/v1, and the robot, in three pieces of cubic motion,
   2. escorts it there at its speed,
   3. brings the struck wall to it at dt with the velocity the impact law needs
      (cosim.analysis.backlash_robot_velocity).
+After the last target the robot centres the object and escorts it at its speed for good, so no
+impact follows that was not planned, however long the run.
 Pieces 1 and 3 last 2 (L/2)/|s'| at their moving end, so that s is monotone in them (a cubic
 from slope d to 0 over T overshoots only if |d| T > 3 D). Their force F = m2 q2'' is linear in
 time, given with its derivative, and the piece boundaries are time events: the plant applies the
@@ -47,20 +49,29 @@ class BacklashSteer(Block):
             if not self.todo:
                 self.k += 1
         self.pieces = []
-        if not self.todo:          # every target reached: the robot coasts
+        half = self.L / 2
+        s0, ds0 = q - r, v - w
+        obj = lambda tau: q + v * tau
+        if not self.todo:          # every target reached: centre the object, then escort it for good
+            t1 = 2 * abs(half - s0) / abs(ds0) if abs(ds0) > 1e-9 and (half - s0) * ds0 > 0 else self.tau
+            self._cubics(t, [(0.0, r, w), (t1, obj(t1) - half, v)])
+            self.pieces.append((t + t1, np.inf, obj(t1) - half, v, 0.0, 0.0))
+            self._clearance(t, obj, 2 * t1)
             return
         wall, p, after = self.todo[0]
         dt = self.tau if v == 0 else (p - q) / v
         v_rob = analysis.backlash_robot_velocity(v, after, self.m1, self.m2, self.e)
-        half = self.L / 2
-        s0, ds0 = q - r, v - w
         t1 = 2 * abs(half - s0) / abs(ds0) if abs(ds0) > 1e-9 and (half - s0) * ds0 > 0 else 0.1 * dt
         t3 = 2 * half / max(abs(v - v_rob), 1e-9)
         if t1 + t3 > dt:           # no time to escort: shrink both pieces alike
             t1, t3 = t1 * dt / (t1 + t3), t3 * dt / (t1 + t3)
-        obj = lambda tau: q + v * tau
         r_end = p if wall == 1 else p - self.L
-        ends = [(0.0, r, w), (t1, obj(t1) - half, v), (dt - t3, obj(dt - t3) - half, v), (dt, r_end, v_rob)]
+        self._cubics(t, [(0.0, r, w), (t1, obj(t1) - half, v), (dt - t3, obj(dt - t3) - half, v),
+                         (dt, r_end, v_rob)])
+        self._clearance(t, obj, dt)
+
+    def _cubics(self, t, ends):
+        """Hermite cubics through (time from t, robot position, robot velocity) end points."""
         for (ta, ra, wa), (tb, rb, wb) in zip(ends, ends[1:]):
             d = tb - ta
             if d <= 0:
@@ -68,7 +79,9 @@ class BacklashSteer(Block):
             c2 = (3 * (rb - ra) - (2 * wa + wb) * d) / d ** 2
             c3 = (2 * (ra - rb) + (wa + wb) * d) / d ** 3
             self.pieces.append((t + ta, t + tb, ra, wa, c2, c3))
-        tau = np.linspace(0, dt, 400)[1:-1]
+
+    def _clearance(self, t, obj, horizon):
+        tau = np.linspace(0, horizon, 400)[1:-1]
         s = obj(tau) - np.array([self._robot(t + x)[0] for x in tau])
         self.margin = float(min(s.min(), self.L - s.max()))
 

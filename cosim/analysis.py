@@ -114,6 +114,9 @@ def juggler1d_map(v1_pre, v2_pre, m1, m2, e):
 _LEMKE = None
 
 
+LCP_MAX = 16                                   # KMAX of the C kernel
+
+
 def lcp(Mat, q) -> tuple[np.ndarray, np.ndarray]:
     """w = Mat z + q, 0 <= z _|_ w >= 0, by the kernel's own Lemke solver (plant_src/common/linalg.c,
     built as a shared library): the analyses and the FMUs solve their LCPs alike."""
@@ -130,6 +133,14 @@ def lcp(Mat, q) -> tuple[np.ndarray, np.ndarray]:
     import ctypes
     Mat = np.ascontiguousarray(np.atleast_2d(Mat), dtype=float)
     q = np.ascontiguousarray(np.atleast_1d(q), dtype=float)
+    if q.ndim != 1 or Mat.shape != (len(q), len(q)):
+        raise ValueError(f"lcp: Mat must be square of the size of q: Mat is {Mat.shape[0]}x{Mat.shape[1]}, "
+                         f"q has {q.size} entries")
+    if not 1 <= len(q) <= LCP_MAX:
+        raise ValueError(f"lcp: {len(q)} complementarity pairs; the kernel's solver takes 1 to {LCP_MAX} "
+                         f"(KMAX in plant_src/common/linalg.h)")
+    if not (np.isfinite(Mat).all() and np.isfinite(q).all()):
+        raise ValueError("lcp: Mat and q must be finite (got NaN or inf)")
     z, w = np.zeros(len(q)), np.zeros(len(q))
     ptr = lambda a: a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
     if _LEMKE(len(q), ptr(Mat), ptr(q), ptr(z), ptr(w)) != 0:
@@ -194,14 +205,18 @@ def backlash_reachable_lcp(v, b, m1, m2, e, constraint: int) -> bool:
     return backlash_lcp(v, b, m1, m2, e, constraint)[1] == 0.0 and b != v
 
 
-def backlash_plan(q, v, a, b, away: float = 0.5, tau: float = 0.2):
+def backlash_plan(q, v, a, b, away: float = 0.5, tau: float = 0.2, tol: float = 1e-9):
     """At most three impacts (Lemma 7; two suffice with both walls) taking the object from (q, v),
     just after an impact, to the position a with the post-impact velocity b:
     [(constraint, position, velocity after)]. One impact when a is ahead of the object (or it is
-    at a); otherwise it is first turned towards a with the speed `away`, after flying `tau`
-    seconds (at once if at rest), then struck at a (the detour of App. C)."""
+    at a at rest); otherwise it is first turned towards a with the speed `away`, after flying `tau`
+    seconds, then struck at a (the detour of App. C). Positions within `tol` (relative) are one:
+    an object located at a by an event a rounding error past it is at a, not a flight of 1e-15 s
+    short of it."""
     def wall(v_from, v_to):
         return 2 if v_to < v_from else 1
+    if abs(a - q) <= tol * max(1.0, abs(a)):
+        q = a
     if a == q and b == v:
         return []
     if (a - q) * v > 0 or (a == q and v == 0):
@@ -256,28 +271,37 @@ def plate_pusher_matrices(theta1, theta2, m1=1.0, m2=1.0, m3=1.0, L1=0.0, L2=0.0
     return np.diag([m3, m3, m1, m2]), A, B
 
 
+def backlash_reachable_samples(q, v, m1, m2, e, samples: int = 3000, seed: int = 0) -> dict:
+    """The points Fig. 4 draws for one initial state (q, v): {1: (a, b), 2: (a, b)} reached in one
+    impact on each wall from random flight times and approaching robot velocities, forward through
+    the flight and impact maps, and {"two": (a, b)} random targets the planner reaches in two
+    impacts (the detour of App. C)."""
+    rng = np.random.default_rng(seed)
+    points = {}
+    for wall in (2, 1):
+        dt = rng.exponential(1.0, samples)
+        v_rob = v + (1 if wall == 1 else -1) * rng.exponential(1.5, samples)
+        points[wall] = (q + v * dt, backlash_impact(v, v_rob, m1, m2, e))
+    two = [(a, b) for a, b in zip(rng.normal(q, 2.0, samples), rng.normal(v, 2.0, samples))
+           if len(backlash_plan(q, v, a, b)) == 2]
+    points["two"] = tuple(np.array(two).T) if two else (np.array([]), np.array([]))
+    return points
+
+
 def plot_backlash_reachable(q, v, m1, m2, e, path, samples: int = 3000, seed: int = 0):
     """Fig. 4 of the paper for one initial state (q, v): the one-impact reachable quadrants of the
-    right wall (b < v) and the left wall (b > v) on the side of the motion, drawn with outcomes of
-    random flights and approaching robot velocities, and the points reached in two impacts (the
-    detour of App. C covers the other side)."""
+    right wall (b < v) and the left wall (b > v) on the side of the motion, and the points reached
+    in two impacts (backlash_reachable_samples)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    rng = np.random.default_rng(seed)
+    points = backlash_reachable_samples(q, v, m1, m2, e, samples, seed)
     fig, ax = plt.subplots(figsize=(6.0, 5.0))
     for wall, colour in ((2, "tab:blue"), (1, "tab:orange")):
-        dt = rng.exponential(1.0, samples)
-        v_rob = v + (1 if wall == 1 else -1) * rng.exponential(1.5, samples)
-        ax.plot(q + v * dt, backlash_impact(v, v_rob, m1, m2, e), ".", ms=1.5, color=colour,
+        ax.plot(*points[wall], ".", ms=1.5, color=colour,
                 label=f"one impact, {'left' if wall == 1 else 'right'} wall (constraint {wall})")
-    two = []
-    for _ in range(samples):
-        a, b = rng.normal(q, 2.0), rng.normal(v, 2.0)
-        if len(backlash_plan(q, v, a, b)) == 2:
-            two.append((a, b))
-    if two:
-        ax.plot(*np.array(two).T, ".", ms=1.5, color="0.6", label="two impacts (App. C's detour)")
+    if len(points["two"][0]):
+        ax.plot(*points["two"], ".", ms=1.5, color="0.6", label="two impacts (App. C's detour)")
     ax.plot([q], [v], "k*", ms=10)
     ax.annotate("  (q1, v1+)", (q, v), fontsize=8)
     ax.axhline(v, color="k", lw=0.6)

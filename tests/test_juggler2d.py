@@ -108,7 +108,10 @@ def test_vertex_impact_solves_the_two_contact_lcp(juggler, omega0, e):
 
 
 def test_kangaroo_keeps_its_horizontal_velocity_through_every_impact(open_fmu):
-    """The foot's contact is frictionless (eq. 40): no impact can change x'."""
+    """The foot's contact is frictionless (eq. 40): the constraint's gradient has no x component,
+    so M^-1 grad h has none either (x is decoupled in the mass matrix) and the kernel's impact LCP
+    and velocity projection must leave x' exactly as it was; x(t) stays the straight line x0 + vx0 t.
+    A kernel that projected in the wrong metric, or a plant with a coupled mass matrix, fails this."""
     k = open_fmu("Kangaroo")
     k.initialize(parameters={"vx0": 0.5, "e": 0.5, "y0": 1.0, "theta10": -1.2})
     r = simulate_plant(k, 3.0, 0.01)

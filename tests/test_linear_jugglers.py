@@ -90,6 +90,33 @@ def test_the_lcp_solver_finds_the_quadrant_boundaries(e):
 
 
 @pytest.mark.parametrize("e", [0.0, 0.6, 1.0])
+def test_the_lcp_minimizer_matches_a_bounded_least_squares_by_scipy(e):
+    """App. B (51): the robot velocity x* from the LCP in the multiplier (the kernel's Lemke) and
+    scipy's L-BFGS-B on min 1/2 (k x + (1 - k) v - b)^2 with the approach bound agree; mu > 0
+    exactly when the bound is active (x* = v)."""
+    from scipy.optimize import minimize
+    k = (1 + e) * M2 / (M1 + M2)
+    rng = np.random.default_rng(3)
+    for v, b in rng.uniform(-2, 2, size=(40, 2)):
+        for wall in (1, 2):
+            x, mu = analysis.backlash_lcp(v, b, M1, M2, e, wall)
+            bounds = [(None, v)] if wall == 2 else [(v, None)]
+            ref = minimize(lambda y: 0.5 * (k * y[0] + (1 - k) * v - b) ** 2, [v], bounds=bounds,
+                           method="L-BFGS-B", options={"ftol": 1e-15, "gtol": 1e-12}).x[0]
+            assert abs(x - ref) < 1e-6, (v, b, wall)
+            assert (mu > 0) == (abs(x - v) < 1e-12) and mu >= 0
+
+
+def test_lcp_rejects_what_the_kernel_solver_cannot_take():
+    with pytest.raises(ValueError, match="square of the size of q: Mat is 2x2, q has 3"):
+        analysis.lcp(np.eye(2), [1.0, 2.0, 3.0])
+    with pytest.raises(ValueError, match="the kernel's solver takes 1 to 16"):
+        analysis.lcp(np.eye(17), np.ones(17))
+    with pytest.raises(ValueError, match="finite"):
+        analysis.lcp(np.eye(2), [np.nan, 1.0])
+
+
+@pytest.mark.parametrize("e", [0.0, 0.6, 1.0])
 def test_every_target_of_a_grid_is_reached_in_at_most_three_impacts(e):
     starts = [(0.5, -0.3), (-0.2, 0.8), (0.0, 0.0), (1.0, 1e-3)]
     targets = [(a, b) for a in np.linspace(-2, 2, 9) for b in np.linspace(-2, 2, 9)]
@@ -150,6 +177,26 @@ def test_steering_the_pair_to_targets_in_cosimulation():
     assert min(r["plant.gap_left"][flight].min(), r["plant.gap_right"][flight].min()) > 0
 
 
+def test_a_target_at_the_objects_own_position_is_a_detour_not_a_zero_length_flight():
+    """Targets (0.4, -0.5) then (0.4, 0.5): when the second comes the object sits at a = 0.4 moving
+    away (v = -0.5), so it is behind, not reached; the plan takes positive-duration flights and the
+    run reaches it. After the last target the robot escorts the object: its velocity stays b to the
+    end of a run far longer than the plan, with no further impact."""
+    from cosim.build import ROOT
+    from cosim.scenario import Scenario
+    sc = Scenario(ROOT / "scenarios" / "backlash_steer.toml",
+                  overrides={"steer": {"targets_a": [0.4, 0.4], "targets_b": [-0.5, 0.5]}})
+    sc.stop = 8.0
+    r = sc.run()
+    located = r.at_events("plant", "impact")
+    times = [t for t, _ in located]
+    assert len(located) == r["steer.impacts_planned"][-1] == 3 and np.all(np.diff(times) > 1e-3)
+    t_last, row = located[-1]
+    assert abs(r["plant.q1"][row] - 0.4) < 1e-6 and abs(r["plant.v1"][row] - 0.5) < 1e-6
+    after = r.time > t_last + 1e-9
+    assert np.abs(r["plant.v1"][after] - 0.5).max() < 1e-9 and r.time[-1] == 8.0
+
+
 TH1, TH2, E_PLATES = 0.9, 2.2, 0.5
 
 
@@ -205,23 +252,39 @@ def test_eq19_against_finite_differences_of_the_simulated_two_impact_map(open_fm
 
 
 def test_lemma4_one_impact_reachable_set_has_empty_interior():
-    """Lemma 4: from (q1, v1+), one impact reaches (q1 + v1+ dt, v2+(zeta')): a map of the flight
-    time and of the struck plate's velocity into R^4, of rank at most 2: no interior."""
+    """Lemma 4 (n1 = 2 < 2 n1 = 4): from (q1, v1+), one impact reaches (q1 + v1+ dt, v2+(zeta')),
+    a map of the flight time and of the robot's velocity zeta' = (w1, w2) into R^4. The other
+    plate's velocity does not enter (its Jacobian column is zero: it is not struck), so the map has
+    rank 2 = n1 at most: the reachable set has no interior in R^4."""
     M, A, _ = analysis.plate_pusher_matrices(TH1, TH2)
     q1, v1 = np.array([0.1, 0.3]), np.array([0.2, -0.1])
     for plate in (0, 1):
         def reach(x):
-            dt, w = x
-            robot = np.array([w, 0.0]) if plate == 0 else np.array([0.0, w])
-            v2 = analysis.impact_sequence(M, A, E_PLATES, v1, [robot], [plate], 2)
+            dt, w1, w2 = x
+            v2 = analysis.impact_sequence(M, A, E_PLATES, v1, [np.array([w1, w2])], [plate], 2)
             return np.concatenate([q1 + v1 * dt, v2])
         for dt, w in ((0.3, 1.4), (1.0, 2.0)):
-            J = jacobian_fd(reach, [dt, w])
+            x = [dt, w, 0.3] if plate == 0 else [dt, 0.3, w]
+            J = jacobian_fd(reach, x)
+            other = 2 if plate == 0 else 1
+            np.testing.assert_allclose(J[:, other], 0.0, atol=1e-12)
             assert np.linalg.matrix_rank(J, tol=1e-8) == 2
 
 
-def test_reachable_set_plot_like_fig4(tmp_path):
-    path = analysis.plot_backlash_reachable(0.0, -0.5, M1, M2, 0.6, tmp_path / "fig4.png", samples=500)
+def test_reachable_set_points_like_fig4(tmp_path):
+    """Fig. 4's points: each one generated forward (flight, then an approaching wall) lies in that
+    wall's closed-form quadrant of App. B/C; each two-impact target lies in neither (it is behind
+    the object); the quadrants are on the side of the motion (a < q for v < 0)."""
+    q, v = 0.0, -0.5
+    points = analysis.backlash_reachable_samples(q, v, M1, M2, 0.6, samples=500)
+    for wall in (1, 2):
+        a, b = points[wall]
+        assert len(a) == 500 and np.all(a < q) and (np.all(b > v) if wall == 1 else np.all(b < v))
+        assert all(analysis.backlash_reachable(q, v, x, y, wall) for x, y in zip(a, b))
+    a, b = points["two"]
+    assert len(a) > 100 and np.all(a >= q)
+    assert not any(analysis.backlash_reachable(q, v, x, y, w) for x, y in zip(a, b) for w in (1, 2))
+    path = analysis.plot_backlash_reachable(q, v, M1, M2, 0.6, tmp_path / "fig4.png", samples=500)
     assert path.stat().st_size > 20_000
 
 
