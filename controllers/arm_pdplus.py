@@ -9,8 +9,20 @@ with the task-space dynamics M(q) = J^-T M_theta J^-1, C(q, q') = J^-T (C_theta 
 V = 1/2 q~'^T M q~' + 1/2 gamma1 q~^T q~, decreases), g(q) = J^-T g_theta, and the joint torques
 tau = J^T U_nc (J = d(y, x)/d(theta1, theta2)). The desired motion is the circle
 x_d = xc + r cos(2 pi t / P), y_d = yc + r sin(2 pi t / P) of issue 6 (xc = 0.65, r = 0.1,
-P = 10 s; yc = 0 puts its lower half under the ground). The supervisor of the transition and
-constrained phases (Fig. 8) is not here yet: this is the law it switches from.
+P = 10 s; yc = 0 puts its lower half under the ground).
+
+With `constrained` = 1 it is the constrained-phase law of eq. (18),
+
+    U_c = U_nc - P_d + K_f (P_q - P_d),    P_d = (lambda_d, 0),  P_q = (lambda, 0),
+
+with q_1d = y_d = 0 (on the ground) and x_d on the circle; lambda is the measured contact force.
+On the ground (y = y' = y'' = 0) the normal row of the dynamics, M_t q'' + C_t q' + g_t = U + P_q,
+gives with U_c: (1 + K_f)(lambda - lambda_d) = -r, r the normal row of
+M_t (q''_d - q'') + C_t (q'_d - q') (only the tangential tracking error enters): the force is
+lambda_d exactly when x tracks, and K_f divides what tracking errors leave. Measured through a
+sample-and-hold (the force of the last communication point), the error follows
+e_k = -K_f e_(k-1) - r_k: it contracts by K_f per step, hence 0 <= K_f < 1, to -r/(1 + K_f).
+The supervisor of the transition phase (Fig. 8) is not here yet.
 """
 import math
 
@@ -20,20 +32,27 @@ from cosim.block import Block
 
 
 class ArmPDPlus(Block):
-    inputs = {"theta1": 0.0, "theta2": 0.0, "omega1": 0.0, "omega2": 0.0}
+    inputs = {"theta1": 0.0, "theta2": 0.0, "omega1": 0.0, "omega2": 0.0, "lambda": 0.0}
     outputs = ("tau1", "tau2", "x_d", "y_d", "error", "V")
     parameters = {"l1": 0.5, "l2": 0.5, "m1": 1.0, "m2": 1.0, "I1": 1.0, "I2": 1.0, "g": 9.8,
-                  "gamma1": 8.0, "gamma2": 7.0, "xc": 0.65, "yc": 0.0, "r": 0.1, "P": 10.0}
-    units = {"theta1": "rad", "theta2": "rad", "omega1": "rad/s", "omega2": "rad/s", "tau1": "N.m", "tau2": "N.m",
+                  "gamma1": 8.0, "gamma2": 7.0, "xc": 0.65, "yc": 0.0, "r": 0.1, "P": 10.0,
+                  "constrained": 0.0, "lambda_d": 5.0, "K_f": 0.5}
+    units = {"theta1": "rad", "theta2": "rad", "lambda": "N", "lambda_d": "N", "K_f": "1", "omega1": "rad/s", "omega2": "rad/s", "tau1": "N.m", "tau2": "N.m",
              "x_d": "m", "y_d": "m", "error": "m", "V": "J"}
+    feedthrough = ("theta1", "theta2", "omega1", "omega2")     # lambda is sampled: it depends on tau
+
+    def start(self, t):
+        if self.constrained and not 0.0 <= self.K_f < 1.0:
+            raise ValueError(f"ArmPDPlus: K_f = {self.K_f}; the sampled force loop contracts only for 0 <= K_f < 1")
 
     def desired(self, t):
-        """(q_d, q_d', q_d'') in q = (y, x)."""
+        """(q_d, q_d', q_d'') in q = (y, x); y_d = 0 in the constrained phase."""
         w = 2 * math.pi / self.P
         c, s = math.cos(w * t), math.sin(w * t)
-        return (np.array([self.yc + self.r * s, self.xc + self.r * c]),
-                np.array([self.r * w * c, -self.r * w * s]),
-                np.array([-self.r * w * w * s, -self.r * w * w * c]))
+        on = 0.0 if self.constrained else 1.0
+        return (np.array([on * (self.yc + self.r * s), self.xc + self.r * c]),
+                np.array([on * self.r * w * c, -self.r * w * s]),
+                np.array([-on * self.r * w * w * s, -self.r * w * w * c]))
 
     def joint_model(self, th, om):
         """M_theta, the Christoffel C_theta, g_theta, J and J' at (theta, theta')."""
@@ -67,6 +86,8 @@ class ArmPDPlus(Block):
         v = J @ om
         e, ed = q - qd_, v - vd
         U = Mt @ ad + Ct @ vd + gt - self.gamma1 * e - self.gamma2 * ed
+        if self.constrained:
+            U[0] += -self.lambda_d + self.K_f * (u["lambda"] - self.lambda_d)
         tau = J.T @ U
         return {"tau1": tau[0], "tau2": tau[1], "x_d": qd_[1], "y_d": qd_[0], "error": float(np.hypot(*e)),
                 "V": float(0.5 * ed @ Mt @ ed + 0.5 * self.gamma1 * e @ e)}

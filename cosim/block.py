@@ -7,6 +7,7 @@ A block declares its ports and parameters as class attributes and implements ``o
         outputs = ("u",)
         parameters = {"k": 1.0}
         feedthrough = True             # outputs depend directly on the inputs at the same time
+                                       # (or a tuple of the inputs they do; the others are sampled)
 
         def output(self, t, u):
             return {"u": -self.k * u["y"]}
@@ -34,7 +35,7 @@ class Block:
     outputs: tuple[str, ...] = ()
     parameters: dict[str, float] = {}
     units: dict[str, str] = {}
-    feedthrough: bool = True
+    feedthrough: bool | tuple[str, ...] = True
 
     def __init__(self, **params):
         for name, default in self.parameters.items():

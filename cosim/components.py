@@ -256,7 +256,10 @@ class BlockComponent:
         self._out = None
 
     def feedthrough(self, output: str) -> set[str]:
-        return set(self.inputs) if self.block.feedthrough else set()
+        through = self.block.feedthrough
+        if isinstance(through, bool):
+            return set(self.inputs) if through else set()
+        return set(through)
 
     def set_inputs(self, names: list[str], values: list[float], derivatives: list | None = None) -> None:
         for n, v in zip(names, values):

@@ -143,7 +143,9 @@ class Master:
         used = {}      # component -> its outputs that feed another component
         for c in connections:
             sc, sv = _split(c.source, c.key)
-            used.setdefault(sc, set()).add(sv)
+            tc, tv = _split(c.target, c.key)
+            if self._passes_through(tc, tv):   # an output read only by sampled inputs orders nothing
+                used.setdefault(sc, set()).add(sv)
         for c in connections:
             sc, _ = _split(c.source, c.key)
             tc, tv = _split(c.target, c.key)
@@ -193,6 +195,11 @@ class Master:
                               c.reader(pre) if names else None, ins))
         return recorders
 
+    def _passes_through(self, name: str, input_name: str) -> bool:
+        """Whether some output of component `name` depends directly on its input `input_name`."""
+        comp = self.components[name]
+        return any(input_name in comp.feedthrough(o) for o in comp.outputs)
+
     def _make_feeds(self):
         """Per component, the inputs it takes from each producer. A producer evaluated earlier in
         the order feeds it at once; one evaluated later (always into an input without direct
@@ -208,8 +215,12 @@ class Master:
                 by_source[sc][1].append(tv)
             for sc, (sv, tv) in by_source.items():
                 src = self.components[sc]
-                feed = (comp, src, sv, tv, src.reader(sv))
-                (early if rank[sc] < rank[name] else late).append(feed)
+                through = [(a, b) for a, b in zip(sv, tv) if self._passes_through(name, b)]
+                sampled = [(a, b) for a, b in zip(sv, tv) if not self._passes_through(name, b)]
+                for group, to_early in ((through, rank[sc] < rank[name]), (sampled, False)):
+                    if group:
+                        svs, tvs = [a for a, _ in group], [b for _, b in group]
+                        (early if to_early else late).append((comp, src, svs, tvs, src.reader(svs)))
         return early + late
 
     # ------------------------------------------------------------ the loop

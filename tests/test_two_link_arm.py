@@ -109,3 +109,46 @@ def test_pdplus_tracks_the_lifted_circle_in_free_motion(fmus):
     V = r["pd.V"]
     k = [np.searchsorted(r.time, t) for t in (1.0, 3.0, 5.0, 7.0, 9.0, 11.0)]
     assert all(V[a] > V[b] for a, b in zip(k, k[1:]))
+
+
+def _constrained(K_f, stop=None):
+    from cosim.build import ROOT
+    from cosim.scenario import Scenario
+    sc = Scenario(ROOT / "scenarios" / "arm_constrained_force.toml", overrides={"pd": {"K_f": K_f}})
+    if stop is not None:
+        sc.stop = stop
+    return sc, sc.run()
+
+
+def test_constrained_phase_force_loop_contracts_by_K_f_per_sample(fmus):
+    """U_c of eq. (18) with the force sampled: e_k = lambda_k - lambda_d = -K_f e_(k-1) (the
+    tangential residual r is ~1e-5 here), from e_(-1) = K_f lambda_d (the force unknown, 0, when the
+    law first acts), so e_0 = -K_f^2 lambda_d."""
+    for K_f in (0.2, 0.5):
+        _, r = _constrained(K_f, stop=0.01)
+        e = r["arm.lambda"] - 5.0
+        assert abs(e[0] + K_f ** 2 * 5.0) < 1e-6
+        np.testing.assert_allclose(e[1:5] / e[:4], -K_f, rtol=1e-4)
+
+
+def test_constrained_phase_force_error_is_divided_by_1_plus_K_f(fmus):
+    """scenarios/arm_constrained_force.toml: the contact stays closed and the force is lambda_d
+    (its checks); and the analysis (1 + K_f)(lambda - lambda_d) = -r, r set by the tangential
+    tracking alone, holds across gains: (1 + K_f) e(K_f) is the same signal for K_f = 0, 0.5, 0.8
+    to 1e-3 of its size, once the sampled loop has settled."""
+    sc, r0 = _constrained(0.0)
+    checks = sc.evaluate(r0)
+    assert all(c.passed for c in checks), [str(c) for c in checks]
+    settled = r0.time > 0.5
+    e0 = r0["arm.lambda"][settled] - 5.0
+    assert 1e-6 < np.abs(e0).max() < 1e-3          # a residual to compare, not noise
+    for K_f in (0.5, 0.8):
+        sc, r = _constrained(K_f)
+        assert all(c.passed for c in sc.evaluate(r))
+        e = r["arm.lambda"][settled] - 5.0
+        assert np.abs((1 + K_f) * e - e0).max() < 1e-3 * np.abs(e0).max()
+
+
+def test_constrained_phase_rejects_a_force_gain_that_cannot_contract():
+    with pytest.raises(Exception, match="K_f = 1.2.*0 <= K_f < 1"):
+        _constrained(1.2, stop=0.01)
