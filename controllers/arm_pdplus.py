@@ -72,22 +72,41 @@ class ArmPDPlus(Block):
                        [-(l1 * c1 * om[0] + l2 * c12 * w12), -l2 * c12 * w12]])
         return M, C, G, J, Jd
 
-    def output(self, t, u):
+    def targets(self, t):
+        """((q_d, q_d', q_d'') that V of eq. (17) measures, (q_d*, ...) that the law tracks); one in
+        free motion and on the ground. The transition phase separates them (eq. 19)."""
+        d = self.desired(t)
+        return d, d
+
+    def force_term(self, u):
+        """-P_d + K_f (P_q - P_d) of U_c in q = (y, x); nothing off the ground."""
+        if not self.constrained:
+            return np.zeros(2)
+        return np.array([-self.lambda_d + self.K_f * (u["lambda"] - self.lambda_d), 0.0])
+
+    def task(self, u):
+        """q = (y, x), q', and the task-space M_t, C_t, g_t and J at the measured joint state."""
         th = np.array([u["theta1"], u["theta2"]])
         om = np.array([u["omega1"], u["omega2"]])
         M, C, G, J, Jd = self.joint_model(th, om)
         Ji = np.linalg.inv(J)
-        Mt = Ji.T @ M @ Ji
-        Ct = Ji.T @ (C - M @ Ji @ Jd) @ Ji
-        gt = Ji.T @ G
         q = np.array([self.l1 * math.sin(th[0]) + self.l2 * math.sin(th[0] + th[1]),
                       self.l1 * math.cos(th[0]) + self.l2 * math.cos(th[0] + th[1])])
-        qd_, vd, ad = self.desired(t)
-        v = J @ om
-        e, ed = q - qd_, v - vd
-        U = Mt @ ad + Ct @ vd + gt - self.gamma1 * e - self.gamma2 * ed
-        if self.constrained:
-            U[0] += -self.lambda_d + self.K_f * (u["lambda"] - self.lambda_d)
+        return q, J @ om, Ji.T @ M @ Ji, Ji.T @ (C - M @ Ji @ Jd) @ Ji, Ji.T @ G, J
+
+    def lyapunov(self, t, u):
+        """V of eq. (17): 1/2 q~'^T M_t q~' + 1/2 gamma1 q~^T q~, q~ = q - q_d."""
+        q, v, Mt, *_ = self.task(u)
+        (qd_, vd, _), _ = self.targets(t)
+        return self._V(q - qd_, v - vd, Mt)
+
+    def _V(self, e, ed, Mt):
+        return float(0.5 * ed @ Mt @ ed + 0.5 * self.gamma1 * e @ e)
+
+    def output(self, t, u):
+        q, v, Mt, Ct, gt, J = self.task(u)
+        (qd_, vd, _), (qs, vs, as_) = self.targets(t)
+        U = Mt @ as_ + Ct @ vs + gt - self.gamma1 * (q - qs) - self.gamma2 * (v - vs) + self.force_term(u)
         tau = J.T @ U
-        return {"tau1": tau[0], "tau2": tau[1], "x_d": qd_[1], "y_d": qd_[0], "error": float(np.hypot(*e)),
-                "V": float(0.5 * ed @ Mt @ ed + 0.5 * self.gamma1 * e @ e)}
+        return {"tau1": tau[0], "tau2": tau[1], "x_d": qd_[1], "y_d": qd_[0], "error": float(np.hypot(*(q - qd_))),
+                "V": self._V(q - qd_, v - vd, Mt)}

@@ -26,6 +26,7 @@ from __future__ import annotations
 import copy
 import importlib.util
 import math
+import sys
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -284,7 +285,11 @@ class Scenario:
                                 f"relative to the project root ({ROOT})")
         spec = importlib.util.spec_from_file_location(f"cosim_block_{path.stem}", path)
         module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
+        sys.path.insert(0, str(path.parent))     # a block file may build on its siblings
+        try:
+            spec.loader.exec_module(module)
+        finally:
+            sys.path.remove(str(path.parent))
         if not hasattr(module, cls) or not issubclass(getattr(module, cls), Block):
             raise ScenarioError(f"{self.path}: {where}.block: {path.name} has no Block subclass '{cls}'")
         try:

@@ -152,3 +152,35 @@ def test_constrained_phase_force_error_is_divided_by_1_plus_K_f(fmus):
 def test_constrained_phase_rejects_a_force_gain_that_cannot_contract():
     with pytest.raises(Exception, match="K_f = 1.2.*0 <= K_f < 1"):
         _constrained(1.2, stop=0.01)
+
+
+def test_transition_phase_accumulates_impacts_that_end_at_a_finite_t_inf(fmus):
+    """scenarios/arm_transition_pdplus.toml (the supervisor of Fig. 8 on the way down): its checks
+    hold; the impacts accumulate like a ball under a smooth force, successive flight durations
+    shrinking by e_n = 0.7 (to 1e-3 once they are short); the plant's t_inf ("contact closed")
+    agrees with the geometric sum of the remaining flights, t_N + dt_N e/(1 - e); at t_inf y = y' = 0
+    and the supervisor switches to the constrained phase at t_f = max(t_inf, tau_0 + Delta)."""
+    from cosim.build import ROOT
+    from cosim.scenario import Scenario
+    sc = Scenario(ROOT / "scenarios" / "arm_transition_pdplus.toml")
+    r = sc.run()
+    checks = sc.evaluate(r)
+    assert all(c.passed for c in checks), [str(c) for c in checks]
+    impacts = np.array([t for t, c, k in r.events if c == "arm" and k == "impact"])
+    closed = [t for t, c, k in r.events if c == "arm" and k == "contact closed"]
+    dt = np.diff(impacts)
+    np.testing.assert_allclose(dt[-10:] / dt[-11:-1], 0.7, rtol=1e-3)
+    t_inf = r["pd.t_inf"][-1]
+    assert closed == [t_inf] and abs(t_inf - (impacts[-1] + dt[-1] * 0.7 / 0.3)) < 1e-2 * dt[-1]
+    k = np.flatnonzero(r.time >= t_inf)[0]
+    assert abs(r["arm.y"][k]) < 1e-12 and abs(r["arm.vy"][k]) < 1e-9
+    assert r["pd.t_first_impact"][-1] == impacts[0] > 1.0
+    t_f = max(t_inf, 1.0 + 1.0)
+    phase = r["pd.phase"]
+    assert set(phase[r.time < 1.0]) == {0.0} and set(phase[(r.time > impacts[0]) & (r.time < t_f)]) == {2.0}
+    assert set(phase[r.time > t_f]) == {3.0}
+    # V(tau_0) the supervisor took is V of eq. (17) on the circle at the arm's state at tau_0
+    # (the plant's outputs in the sample before the time event), by the free-motion block
+    at = np.flatnonzero((r.time == 1.0) & (r.side == -1))[0]
+    u = {n: r[f"arm.{n}"][at] for n in ("theta1", "theta2", "omega1", "omega2")}
+    assert abs(r["pd.V_tau0"][-1] - pdplus_block().lyapunov(1.0, u)) < 1e-12
