@@ -23,9 +23,9 @@ from arm_pdplus import ArmPDPlus
 
 
 class ArmSupervisor(ArmPDPlus):
-    outputs = ArmPDPlus.outputs + ("phase", "V_tau0", "t_first_impact", "t_inf")
+    outputs = ArmPDPlus.outputs + ("phase", "V_tau0", "t_first_impact", "t_inf", "y_star")
     parameters = {**ArmPDPlus.parameters, "tau0": 4.0, "delta": 0.4, "Delta": 1.0, "alpha": 100.0}
-    units = {**ArmPDPlus.units, "phase": "1", "V_tau0": "J", "t_first_impact": "s", "t_inf": "s", "tau0": "s",
+    units = {**ArmPDPlus.units, "phase": "1", "V_tau0": "J", "t_first_impact": "s", "t_inf": "s", "y_star": "m", "tau0": "s",
              "delta": "s", "Delta": "s", "alpha": "m/J"}
 
     def start(self, t):
@@ -83,5 +83,6 @@ class ArmSupervisor(ArmPDPlus):
 
     def output(self, t, u):
         out = super().output(t, u)
-        out.update(phase=float(self.phase), V_tau0=self.V0, t_first_impact=self.t0, t_inf=self.t_inf)
+        _, (qs, _, _) = self.targets(t)
+        out.update(phase=float(self.phase), V_tau0=self.V0, t_first_impact=self.t0, t_inf=self.t_inf, y_star=qs[0])
         return out

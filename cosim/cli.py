@@ -24,7 +24,7 @@ from .spec import SpecError
 
 FMU_DIR = ROOT / "fmus"
 SCENARIO_DIR = ROOT / "scenarios"
-FLAGSHIP = ["billiard_pentagon.toml", "juggler1d_deadbeat.toml", "backlash_steer.toml"]
+FLAGSHIP = ["billiard_pentagon.toml", "juggler1d_deadbeat.toml", "backlash_steer.toml", "arm_transition_pdplus.toml"]
 
 
 class Progress:

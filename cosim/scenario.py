@@ -95,6 +95,18 @@ def _validate(table, schema: dict, required: set, one_of: set, where: str, path)
     return table
 
 
+def load_module(path: Path):
+    """A Python file (a block's) as a module; the file may import its siblings."""
+    spec = importlib.util.spec_from_file_location(f"cosim_block_{path.stem}", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.path.insert(0, str(path.parent))
+    try:
+        spec.loader.exec_module(module)
+    finally:
+        sys.path.remove(str(path.parent))
+    return module
+
+
 class ScenarioError(ValueError):
     """A scenario that cannot run; the message names the file, the key and the fix."""
 
@@ -283,13 +295,7 @@ class Scenario:
         if not (path.exists() and colon and cls):
             raise ScenarioError(f"{self.path}: {where}.block = {ref!r} must be 'path/file.py:Class' with the path "
                                 f"relative to the project root ({ROOT})")
-        spec = importlib.util.spec_from_file_location(f"cosim_block_{path.stem}", path)
-        module = importlib.util.module_from_spec(spec)
-        sys.path.insert(0, str(path.parent))     # a block file may build on its siblings
-        try:
-            spec.loader.exec_module(module)
-        finally:
-            sys.path.remove(str(path.parent))
+        module = load_module(path)
         if not hasattr(module, cls) or not issubclass(getattr(module, cls), Block):
             raise ScenarioError(f"{self.path}: {where}.block: {path.name} has no Block subclass '{cls}'")
         try:

@@ -5,17 +5,14 @@ independent scipy integration of the same closed loop (scenarios/reference/billi
 event-driven, DOP853 at 1e-12) shows it. In co-simulation that holds only if the impacts and the controller's jumps of q_d' are
 communication points.
 """
-import importlib.util
 
 import numpy as np
 import pytest
 
 from cosim.build import ROOT
-from cosim.scenario import Scenario
+from cosim.scenario import Scenario, load_module
 
-_spec = importlib.util.spec_from_file_location("pentagon_reference", ROOT / "scenarios" / "reference" / "billiard_pentagon.py")
-_reference = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(_reference)
+_reference = load_module(ROOT / "scenarios" / "reference" / "billiard_pentagon.py")
 closed_loop = _reference.closed_loop
 
 SCENARIO = ROOT / "scenarios" / "billiard_pentagon.toml"

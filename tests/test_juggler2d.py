@@ -161,11 +161,9 @@ def test_lemma7_reduces_to_eq_23_of_the_one_dof_juggler():
     """Eq. (45) (minus sign restored) for q1 = y1, q2 = y2, h = y1 - y2 is the corrected eq. (23):
     y2'* = (1+m)/(1+e) y1'* + (m-e)/(1+e) sqrt(y1'(t_k+)^2 - 2 g (y* - y(k))), m = m1/m2,
     the square root being -y1'(t_{k+1}-); and it is what the dead-beat block plans."""
-    import importlib.util
     from cosim.build import ROOT
-    spec = importlib.util.spec_from_file_location("deadbeat", ROOT / "controllers" / "juggler_deadbeat.py")
-    deadbeat = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(deadbeat)
+    from cosim.scenario import load_module
+    deadbeat = load_module(ROOT / "controllers" / "juggler_deadbeat.py")
     for m1, m2, e in ((0.1, 1.0, 0.8), (0.5, 0.3, 0.0), (2.0, 1.0, 1.0)):
         m = m1 / m2
         v1_star, v1_pre = 2.0, -3.3

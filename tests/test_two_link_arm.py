@@ -63,12 +63,9 @@ def test_impact_loses_the_energy_of_eq_4_and_jumps_the_tangent_as_eq_36(open_fmu
 
 
 def pdplus_block(**kw):
-    import importlib.util
     from cosim.build import ROOT
-    spec = importlib.util.spec_from_file_location("arm_pdplus", ROOT / "controllers" / "arm_pdplus.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod.ArmPDPlus(**kw)
+    from cosim.scenario import load_module
+    return load_module(ROOT / "controllers" / "arm_pdplus.py").ArmPDPlus(**kw)
 
 
 @pytest.mark.parametrize("state", [(0.9, -1.6, 0.3, -0.2), (0.4, 1.1, -1.0, 2.0)])
@@ -184,3 +181,22 @@ def test_transition_phase_accumulates_impacts_that_end_at_a_finite_t_inf(fmus):
     at = np.flatnonzero((r.time == 1.0) & (r.side == -1))[0]
     u = {n: r[f"arm.{n}"][at] for n in ("theta1", "theta2", "omega1", "omega2")}
     assert abs(r["pd.V_tau0"][-1] - pdplus_block().lyapunov(1.0, u)) < 1e-12
+
+
+def test_transition_cubic_is_A5_with_its_derivatives():
+    """q_1d* of the supervisor against (A.5) written out: q(t') = [q0 + aV](2t'^3 - 3t'^2) + q0 on
+    t' in [0, 1], held at -alpha V after; its velocity and acceleration by central differences."""
+    from cosim.build import ROOT
+    from cosim.scenario import load_module
+    sup = load_module(ROOT / "controllers" / "arm_supervisor.py").ArmSupervisor(tau0=1.0, delta=0.4, alpha=100.0)
+    sup.start(0.0)
+    sup.phase, sup.V0, sup.y0, sup.x_star = 1, 0.0125, 0.06, 0.6
+    aV = 100.0 * 0.0125
+    for tp in np.linspace(0.05, 0.95, 7):
+        t = 1.0 + 0.4 * tp
+        _, (q, v, a) = sup.targets(t)
+        assert abs(q[0] - ((0.06 + aV) * (2 * tp ** 3 - 3 * tp ** 2) + 0.06)) < 1e-12 and q[1] == 0.6
+        h = 1e-5
+        qp, qm = sup.targets(t + h)[1][0][0], sup.targets(t - h)[1][0][0]
+        assert abs(v[0] - (qp - qm) / (2 * h)) < 1e-6 and abs(a[0] - (qp - 2 * q[0] + qm) / h ** 2) < 1e-2
+    assert sup.targets(1.5)[1][0][0] == -aV and sup.targets(1.5)[1][1][0] == 0.0
