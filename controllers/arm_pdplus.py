@@ -78,11 +78,16 @@ class ArmPDPlus(Block):
         d = self.desired(t)
         return d, d
 
-    def force_term(self, u):
+    def desired_force(self, t):
+        """lambda_d(t), P_d = D^T lambda_d with D = (1, 0)."""
+        return self.lambda_d
+
+    def force_term(self, t, u):
         """-P_d + K_f (P_q - P_d) of U_c in q = (y, x); nothing off the ground."""
         if not self.constrained:
             return np.zeros(2)
-        return np.array([-self.lambda_d + self.K_f * (u["lambda"] - self.lambda_d), 0.0])
+        lam_d = self.desired_force(t)
+        return np.array([-lam_d + self.K_f * (u["lambda"] - lam_d), 0.0])
 
     def task(self, u):
         """q = (y, x), q', and the task-space M_t, C_t, g_t and J at the measured joint state."""
@@ -106,7 +111,7 @@ class ArmPDPlus(Block):
     def output(self, t, u):
         q, v, Mt, Ct, gt, J = self.task(u)
         (qd_, vd, _), (qs, vs, as_) = self.targets(t)
-        U = Mt @ as_ + Ct @ vs + gt - self.gamma1 * (q - qs) - self.gamma2 * (v - vs) + self.force_term(u)
+        U = Mt @ as_ + Ct @ vs + gt - self.gamma1 * (q - qs) - self.gamma2 * (v - vs) + self.force_term(t, u)
         tau = J.T @ U
         return {"tau1": tau[0], "tau2": tau[1], "x_d": qd_[1], "y_d": qd_[0], "error": float(np.hypot(*(q - qd_))),
                 "V": self._V(q - qd_, v - vd, Mt)}

@@ -200,3 +200,25 @@ def test_transition_cubic_is_A5_with_its_derivatives():
         qp, qm = sup.targets(t + h)[1][0][0], sup.targets(t - h)[1][0][0]
         assert abs(v[0] - (qp - qm) / (2 * h)) < 1e-6 and abs(a[0] - (qp - 2 * q[0] + qm) / h ** 2) < 1e-2
     assert sup.targets(1.5)[1][0][0] == -aV and sup.targets(1.5)[1][1][0] == 0.0
+
+
+def test_take_off_happens_where_claim_4_says_and_never_comes_back(fmus):
+    """scenarios/arm_takeoff.toml: lambda_d(t) is lowered from t = 2 s; the plant's contact LCP
+    lets go at the first communication point where b of Claim 4 (eq. 25), computed by the block
+    from its own model, is positive (two paths: C kernel, Python model), i.e. where lambda_d has
+    reached 0 here, since tracking is exact (eq. 29 with q~_2 = 0); the contact force is >= 0 at every
+    sample (complementarity, also at the point the inputs pull); after take-off y > 0 throughout."""
+    from cosim.build import ROOT
+    from cosim.scenario import Scenario
+    sc = Scenario(ROOT / "scenarios" / "arm_takeoff.toml")
+    r = sc.run()
+    checks = sc.evaluate(r)
+    assert all(c.passed for c in checks), [str(c) for c in checks]
+    assert r["arm.lambda"].min() >= 0.0
+    (t_d,) = [t for t, c, k in r.events if c == "arm" and k == "detachment"]
+    grid = (r.side == 0) & (r.time > 2.0) & (r.time <= t_d + 1e-12)
+    b = r["pd.b"][grid]
+    assert np.all(b[:-1] < 0) and b[-1] > 0
+    assert abs(r["pd.lambda_d_now"][grid][-1]) < 20.0 * 1e-3 + 1e-12   # within one sample of the ramp
+    after = r.time > t_d + 2e-3
+    assert r["arm.y"][after].min() > 0

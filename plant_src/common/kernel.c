@@ -221,6 +221,19 @@ static int evaluate_unconstrained(const FmuState *s, double t, Eval *ev, Message
 
 /* The contact LCP over the held contacts and those touching with zero normal velocity decides
  * which contacts are closed. Returns 0 on failure. */
+/* The contact LCP over K, 0 <= lambda _|_ D_K lambda + W_K M^-1 F + Wdot_K v >= 0, from the
+ * unconstrained evaluation ev; *scale is the size of lambda it is judged against. */
+static int contact_lcp(const Eval *ev, const int *K, int nk, double *lam, double *scale) {
+    double D[NC * NC] = {0}, b[NC] = {0}, acc[NC];
+    delassus(ev, K, nk, D);
+    *scale = 0.0;
+    for (int i = 0; i < nk; i++) {
+        b[i] = dot(NQ, &ev->W[K[i] * NQ], ev->MinvF) + ev->Wdv[K[i]];
+        *scale = fmax(*scale, fabs(b[i]) / D[i * nk + i]);
+    }
+    return lcp_lemke(nk, D, b, lam, acc) == 0;
+}
+
 static int decide_contacts(FmuState *s, double t, Message *err) {
     MechState *m = &s->model;
     Eval ev;
@@ -231,13 +244,8 @@ static int decide_contacts(FmuState *s, double t, Message *err) {
         if (m->closed[j] || (ev.f[j] <= gap_tol(s) && fabs(w) <= VEL_TOL)) K[nk++] = j;
     }
     if (nk == 0) return 1;
-    double D[NC * NC] = {0}, b[NC] = {0}, lam[NC], acc[NC], scale = 0.0;
-    delassus(&ev, K, nk, D);
-    for (int i = 0; i < nk; i++) {
-        b[i] = dot(NQ, &ev.W[K[i] * NQ], ev.MinvF) + ev.Wdv[K[i]];
-        scale = fmax(scale, fabs(b[i]) / D[i * nk + i]);
-    }
-    if (lcp_lemke(nk, D, b, lam, acc) != 0) {
+    double lam[NC], scale;
+    if (!contact_lcp(&ev, K, nk, lam, &scale)) {
         message_set(err, "the contact LCP has no solution at t = %.17g s (dependent contacts?)", t);
         return 0;
     }
@@ -606,9 +614,22 @@ void model_outputs(FmuState *s) {
         s->r[IDX_V[i]] = m->v[i];
         s->r[IDX_VPRE[i]] = m->v_pre[i];
     }
+    /* Inputs set at this point may pull a closed contact (lambda < 0 held bilaterally); it opens
+     * at the start of the next step. What it pushes with now is the contact LCP's answer. */
+    double lam_out[NC];
+    int K[NC], nk = 0, pulled = 0;
+    for (int j = 0; j < NC; j++) {
+        lam_out[j] = m->closed[j] ? ev.lambda[j] : 0.0;
+        if (m->closed[j]) { K[nk++] = j; pulled |= ev.lambda[j] < 0.0; }
+    }
+    Eval evu;
+    Message ignored;
+    double lam[NC], scale;
+    if (pulled && evaluate_unconstrained(s, s->time, &evu, &ignored) && contact_lcp(&evu, K, nk, lam, &scale))
+        for (int i = 0; i < nk; i++) lam_out[K[i]] = lam[i];
     for (int j = 0; j < NC; j++) {
         s->r[IDX_GAP[j]] = ev.f[j];
-        s->r[IDX_LAMBDA[j]] = m->closed[j] ? ev.lambda[j] : 0.0;
+        s->r[IDX_LAMBDA[j]] = lam_out[j];
         s->r[IDX_IMPULSE[j]] = m->impulse[j];
         s->b[IDX_CLOSED[j]] = m->closed[j] && m->t_close[j] == INFINITY;
     }
