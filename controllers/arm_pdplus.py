@@ -108,10 +108,14 @@ class ArmPDPlus(Block):
     def _V(self, e, ed, Mt):
         return float(0.5 * ed @ Mt @ ed + 0.5 * self.gamma1 * e @ e)
 
+    def u_nc(self, q, v, Mt, Ct, gt, qs, vs, as_):
+        """U_nc of eq. (18) about the tracked (q_d*, q_d*', q_d*'')."""
+        return Mt @ as_ + Ct @ vs + gt - self.gamma1 * (q - qs) - self.gamma2 * (v - vs)
+
     def output(self, t, u):
         q, v, Mt, Ct, gt, J = self.task(u)
         (qd_, vd, _), (qs, vs, as_) = self.targets(t)
-        U = Mt @ as_ + Ct @ vs + gt - self.gamma1 * (q - qs) - self.gamma2 * (v - vs) + self.force_term(t, u)
+        U = self.u_nc(q, v, Mt, Ct, gt, qs, vs, as_) + self.force_term(t, u)
         tau = J.T @ U
         return {"tau1": tau[0], "tau2": tau[1], "x_d": qd_[1], "y_d": qd_[0], "error": float(np.hypot(*(q - qd_))),
                 "V": self._V(q - qd_, v - vd, Mt)}

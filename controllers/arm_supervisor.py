@@ -117,7 +117,7 @@ class ArmSupervisor(ArmPDPlus):
         """b of Claim 4 (eq. 25): the contact acceleration the LCP would give with lambda = 0."""
         q, v, Mt, Ct, gt, _ = self.task(u)
         _, (qs, vs, as_) = self.targets(t)
-        U_nc = Mt @ as_ + Ct @ vs + gt - self.gamma1 * (q - qs) - self.gamma2 * (v - vs)
+        U_nc = self.u_nc(q, v, Mt, Ct, gt, qs, vs, as_)
         Minv = np.linalg.inv(Mt)
         return float((Minv @ (U_nc - Ct @ v - gt))[0] - Minv[0, 0] * (1 + self.K_f) * self.desired_force(t))
 
