@@ -222,3 +222,32 @@ def test_take_off_happens_where_claim_4_says_and_never_comes_back(fmus):
     assert abs(r["pd.lambda_d_now"][grid][-1]) < 20.0 * 1e-3 + 1e-12   # within one sample of the ramp
     after = r.time > t_d + 2e-3
     assert r["arm.y"][after].min() > 0
+
+
+def test_slotine_li_in_free_motion_obeys_the_rates_of_eq_42(fmus):
+    """Variant slotine_li of scenarios/arm_free_pdplus.toml (eq. 41): its checks hold, and along
+    the closed loop V2 of eq. (42) decreases at the rate V2' = -gamma1 (q~'^T q~' + gamma2^2 q~^T q~),
+    here from the recorded V2 by central differences against the rate from the recorded state and
+    the block's own kinematics (to 2 % where the rate is not negligible: the torque is held over
+    each 1 ms step)."""
+    from cosim.build import ROOT
+    from cosim.scenario import Scenario, load_module
+    sc = Scenario(ROOT / "scenarios" / "arm_free_pdplus.toml", variant="slotine_li")
+    r = sc.run()
+    checks = sc.evaluate(r)
+    assert all(c.passed for c in checks), [str(c) for c in checks]
+    law = load_module(ROOT / "controllers" / "arm_slotine_li.py").ArmSlotineLi(yc=0.3)
+    grid = np.flatnonzero(r.side == 0)
+    t, V = r.time[grid], r["pd.V"][grid]
+    rate_fd = (V[2:] - V[:-2]) / (t[2:] - t[:-2])
+    rate = []
+    for k in grid[1:-1]:
+        u = {n: r[f"arm.{n}"][k] for n in ("theta1", "theta2", "omega1", "omega2")}
+        q, v, *_ = law.task(u)
+        (qd_, vd, _), _ = law.targets(r.time[k])
+        e, ed = q - qd_, v - vd
+        rate.append(-law.gamma1 * (ed @ ed + law.gamma2 ** 2 * e @ e))
+    rate = np.array(rate)
+    big = np.abs(rate) > 1e-3 * np.abs(rate).max()
+    assert big.sum() > 100 and np.all(rate <= 0)
+    np.testing.assert_allclose(rate_fd[big], rate[big], rtol=2e-2)
