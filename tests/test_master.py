@@ -294,33 +294,6 @@ def test_cli_run_check_and_errors(tmp_path, fmus):
     assert p.returncode == 0 and "billiard_pentagon.toml" in p.stdout and "PolygonPD" in p.stdout
 
 
-def test_accumulation_policy_locates_the_first_impacts_not_each(tmp_path, fmus):
-    """min_interval: impacts closer than 0.05 s to the previous located event are stepped over;
-    the accumulation still ends at t_inf (the FMU resolves it inside its steps)."""
-    text = """
-    [scenario]
-    title = "a bouncing ball"
-    paper = "none: the closed form of BouncingBall"
-    [time]
-    stop = 6.0
-    step = 0.01
-    [events]
-    min_interval = MIN
-    [components.ball]
-    fmu = "BouncingBall"
-    parameters = { e = 0.8 }
-    """
-    every = scenario(tmp_path, text.replace("MIN", "0.0")).run()
-    sparse = scenario(tmp_path, text.replace("MIN", "0.05")).run()
-    t_inf = 9 * np.sqrt(2 / G)
-    for r in (every, sparse):
-        assert r["ball.impacts"][-1] == 52 and abs(r["ball.t_event"][-1] - t_inf) < 1e-9
-    located = lambda r: [t for t, _, k in r.events if k == "impact"]
-    assert len(located(every)) == 52
-    assert 5 < len(located(sparse)) < 30 and sparse.rollbacks < every.rollbacks
-    assert abs(located(sparse)[0] - np.sqrt(2 / G)) < 1e-12
-
-
 def test_cli_demo_writes_plots_csv_and_a_summary(tmp_path, fmus):
     p = cli("demo", "--out", str(tmp_path))
     assert p.returncode == 0, p.stderr

@@ -14,6 +14,21 @@ G = 9.81
 
 scenario = write_scenario
 
+# a ball with e = 0.8 from 1 m: 52 impacts accumulating at t_inf = 9 sqrt(2/g)
+ACCUMULATING_BALL = """
+[scenario]
+title = "a bouncing ball"
+paper = "none: the closed form of BouncingBall"
+[time]
+stop = 6.0
+step = STEP
+[events]
+min_interval = MIN
+[components.ball]
+fmu = "BouncingBall"
+parameters = { e = 0.8 }
+"""
+
 
 CLOCKED_BALL = """
 connections = ["ball.h -> clock.y"]
@@ -115,23 +130,24 @@ def test_foreign_fmu_crossing_at_the_end_of_a_step_leaves_it_at_the_step_end(tmp
     assert len(crossings) == 1 and abs(crossings[0] - t1) < 1e-9
 
 
+def test_accumulation_policy_locates_the_first_impacts_not_each(tmp_path, fmus):
+    """min_interval: impacts closer than 0.05 s to the previous located event are stepped over;
+    the accumulation still ends at t_inf (the FMU resolves it inside its steps)."""
+    every = scenario(tmp_path, ACCUMULATING_BALL.replace("MIN", "0.0").replace("STEP", "0.01")).run()
+    sparse = scenario(tmp_path, ACCUMULATING_BALL.replace("MIN", "0.05").replace("STEP", "0.01")).run()
+    t_inf = 9 * np.sqrt(2 / G)
+    for r in (every, sparse):
+        assert r["ball.impacts"][-1] == 52 and abs(r["ball.t_event"][-1] - t_inf) < 1e-9
+    located = lambda r: [t for t, _, k in r.events if k == "impact"]
+    assert len(located(every)) == 52
+    assert 5 < len(located(sparse)) < 30 and sparse.rollbacks < every.rollbacks
+    assert abs(located(sparse)[0] - np.sqrt(2 / G)) < 1e-12
+
+
 def test_accumulation_policy_still_locates_where_the_contact_closes(tmp_path, fmus):
-    text = """
-    [scenario]
-    title = "a bouncing ball"
-    paper = "none: the closed form of BouncingBall"
-    [time]
-    stop = 6.0
-    step = STEP
-    [events]
-    min_interval = 0.05
-    [components.ball]
-    fmu = "BouncingBall"
-    parameters = { e = 0.8 }
-    """
     t_inf = 9 * np.sqrt(2 / G)
     for step in ("0.01", "0.1"):
-        r = scenario(tmp_path, text.replace("STEP", step)).run()
+        r = scenario(tmp_path, ACCUMULATING_BALL.replace("MIN", "0.05").replace("STEP", step)).run()
         closed = [t for t, c, k in r.events if k == "contact closed"]
         assert len(closed) == 1 and abs(closed[0] - t_inf) < 1e-9, step
         assert np.any(np.abs(r.time - t_inf) < 1e-9), step
