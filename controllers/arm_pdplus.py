@@ -115,7 +115,13 @@ class ArmPDPlus(Block):
     def output(self, t, u):
         q, v, Mt, Ct, gt, J = self.task(u)
         (qd_, vd, _), (qs, vs, as_) = self.targets(t)
-        U = self.u_nc(q, v, Mt, Ct, gt, qs, vs, as_) + self.force_term(t, u)
-        tau = J.T @ U
-        return {"tau1": tau[0], "tau2": tau[1], "x_d": qd_[1], "y_d": qd_[0], "error": float(np.hypot(*(q - qd_))),
-                "V": self._V(q - qd_, v - vd, Mt)}
+        U_nc = self.u_nc(q, v, Mt, Ct, gt, qs, vs, as_)
+        tau = J.T @ (U_nc + self.force_term(t, u))
+        out = {"tau1": tau[0], "tau2": tau[1], "x_d": qd_[1], "y_d": qd_[0], "error": float(np.hypot(*(q - qd_))),
+               "V": self._V(q - qd_, v - vd, Mt)}
+        out.update(self.more_outputs(t, dict(v=v, Mt=Mt, Ct=Ct, gt=gt, q_star=qs, U_nc=U_nc)))
+        return out
+
+    def more_outputs(self, t, law):
+        """Outputs a subclass adds, from this instant's evaluation of the law (no recomputation)."""
+        return {}

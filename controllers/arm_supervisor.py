@@ -113,18 +113,15 @@ class ArmSupervisor(ArmPDPlus):
             self.constrained = 0.0
             self._switch(4, t)
 
-    def claim4_b(self, t, u):
-        """b of Claim 4 (eq. 25): the contact acceleration the LCP would give with lambda = 0."""
-        q, v, Mt, Ct, gt, _ = self.task(u)
-        _, (qs, vs, as_) = self.targets(t)
-        U_nc = self.u_nc(q, v, Mt, Ct, gt, qs, vs, as_)
-        Minv = np.linalg.inv(Mt)
-        return float((Minv @ (U_nc - Ct @ v - gt))[0] - Minv[0, 0] * (1 + self.K_f) * self.desired_force(t))
+    def claim4_b(self, t, law):
+        """b of Claim 4 (eq. 25), D M^-1 [-F + U_nc - D^T (1 + K_f) lambda_d]: the contact
+        acceleration the LCP would give with lambda = 0, from the law's evaluation at t."""
+        Minv = np.linalg.inv(law["Mt"])
+        free = Minv @ (law["U_nc"] - law["Ct"] @ law["v"] - law["gt"])
+        return float(free[0] - Minv[0, 0] * (1 + self.K_f) * self.desired_force(t))
 
-    def output(self, t, u):
-        out = super().output(t, u)
-        _, (qs, _, _) = self.targets(t)
-        out.update(phase=float(self.phase), V_tau0=self.V0, t_first_impact=self.t0, t_inf=self.t_inf, y_star=qs[0],
-                   lambda_d_now=self.desired_force(t) if self.phase == 3 else 0.0,
-                   b=self.claim4_b(t, u) if self.phase == 3 else math.nan, t_d=self.t_d)
-        return out
+    def more_outputs(self, t, law):
+        on_ground = self.phase == 3
+        return {"phase": float(self.phase), "V_tau0": self.V0, "t_first_impact": self.t0, "t_inf": self.t_inf,
+                "y_star": law["q_star"][0], "lambda_d_now": self.desired_force(t) if on_ground else 0.0,
+                "b": self.claim4_b(t, law) if on_ground else math.nan, "t_d": self.t_d}
