@@ -230,13 +230,17 @@ def test_bad_scenario_files_name_the_file_the_key_and_the_choices(tmp_path, fmus
         assert w in str(err.value), str(err.value)
 
 
+def _components(**refs):
+    """[components.NAME] tables: ":Class" for a tests/blocks.py block, else a model name in fmus/."""
+    tables = []
+    for name, ref in refs.items():
+        body = f'block = "tests/blocks.py{ref}"' if ref.startswith(":") else f'fmu = "{ref}"'
+        tables.append(f"[components.{name}]\n{body}\n")
+    return "".join(tables)
+
+
 def test_unconnected_input_without_start_and_algebraic_loop(tmp_path, fmus):
-    gains = """
-    [components.g1]
-    block = "tests/blocks.py:Gain"
-    [components.g2]
-    block = "tests/blocks.py:Gain"
-    """
+    gains = _components(g1=":Gain", g2=":Gain")
     with pytest.raises(ScenarioError, match=r"input 'g2.y' is not connected and has no start value"):
         scenario(tmp_path, blocks_scenario('"g2.u -> g1.y"', gains)).master()
     with pytest.raises(ScenarioError) as err:
@@ -245,12 +249,7 @@ def test_unconnected_input_without_start_and_algebraic_loop(tmp_path, fmus):
 
 
 def test_only_real_variables_can_be_connected(tmp_path, fmus):
-    comps = """
-    [components.ball]
-    fmu = "BouncingBall"
-    [components.gain]
-    block = "tests/blocks.py:Gain"
-    """
+    comps = _components(ball="BouncingBall", gain=":Gain")
     with pytest.raises(ScenarioError, match=r"connections\[0\].*Integer.*only Real"):
         scenario(tmp_path, blocks_scenario('"ball.impacts -> gain.y"', comps)).master()
 
