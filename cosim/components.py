@@ -144,9 +144,6 @@ class FMUComponent:
         self.fmu.time = state[1]
         self._events = None
 
-    def free_state(self, state) -> None:
-        pass  # the buffer is reused; it is freed with the component
-
     def next_time_event(self, t: float) -> float:
         """The next time event after t (or at t itself, before the first step)."""
         if not self.has_time_events:
@@ -243,6 +240,18 @@ class BlockComponent:
         self.t = 0.0
         self._out = None
         self.bracket_steps = 0
+        self._through = self._direct_inputs(block)
+
+    def _direct_inputs(self, block: Block) -> frozenset[str]:
+        """The inputs every output depends on at the same instant (Block.feedthrough)."""
+        through = block.feedthrough
+        if isinstance(through, bool):
+            return frozenset(self.inputs) if through else frozenset()
+        unknown = [n for n in through if n not in self.inputs] if isinstance(through, (tuple, list)) else [through]
+        if unknown:
+            raise ConfigError(f"components.{self.name}: {type(block).__name__}.feedthrough = {through!r} must be True, "
+                              f"False or a tuple of its inputs ({', '.join(self.inputs) or 'none'})")
+        return frozenset(through)
 
     def resume(self) -> None:
         self._out = None
@@ -255,11 +264,8 @@ class BlockComponent:
             raise ConfigError(f"components.{self.name}.parameters: {err}") from None
         self._out = None
 
-    def feedthrough(self, output: str) -> set[str]:
-        through = self.block.feedthrough
-        if isinstance(through, bool):
-            return set(self.inputs) if through else set()
-        return set(through)
+    def feedthrough(self, output: str) -> frozenset[str]:
+        return self._through
 
     def set_inputs(self, names: list[str], values: list[float], derivatives: list | None = None) -> None:
         for n, v in zip(names, values):
@@ -304,9 +310,6 @@ class BlockComponent:
             self.block.set_state(state[0])
         self.t, self.u = state[1], dict(state[2])
         self._out = None
-
-    def free_state(self, state) -> None:
-        pass
 
     def next_time_event(self, t: float) -> float:
         te = self.block.next_event(t)

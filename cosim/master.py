@@ -95,6 +95,8 @@ class Master:
         self.record_pre_events = record_pre_events
         self.incoming = {name: [] for name in components}
         self._check(connections)
+        # per component, the inputs some output depends on at the same instant; the others are sampled
+        self.direct = {n: set().union(*(c.feedthrough(o) for o in c.outputs)) for n, c in components.items()}
         self.order = self._evaluation_order(connections)
         self.record = record or [f"{c}.{o}" for c, comp in components.items() for o in comp.outputs]
         self._recorders = self._make_recorders(self.record)
@@ -144,7 +146,7 @@ class Master:
         for c in connections:
             sc, sv = _split(c.source, c.key)
             tc, tv = _split(c.target, c.key)
-            if self._passes_through(tc, tv):   # an output read only by sampled inputs orders nothing
+            if tv in self.direct[tc]:          # an output read only by sampled inputs orders nothing
                 used.setdefault(sc, set()).add(sv)
         for c in connections:
             sc, _ = _split(c.source, c.key)
@@ -195,11 +197,6 @@ class Master:
                               c.reader(pre) if names else None, ins))
         return recorders
 
-    def _passes_through(self, name: str, input_name: str) -> bool:
-        """Whether some output of component `name` depends directly on its input `input_name`."""
-        comp = self.components[name]
-        return any(input_name in comp.feedthrough(o) for o in comp.outputs)
-
     def _make_feeds(self):
         """Per component, the inputs it takes from each producer. A producer evaluated earlier in
         the order feeds it at once; one evaluated later (always into an input without direct
@@ -215,23 +212,23 @@ class Master:
                 by_source[sc][1].append(tv)
             for sc, (sv, tv) in by_source.items():
                 src = self.components[sc]
-                through = [(a, b) for a, b in zip(sv, tv) if self._passes_through(name, b)]
-                sampled = [(a, b) for a, b in zip(sv, tv) if not self._passes_through(name, b)]
-                for group, to_early in ((through, rank[sc] < rank[name]), (sampled, False)):
-                    if group:
-                        svs, tvs = [a for a, _ in group], [b for _, b in group]
-                        (early if to_early else late).append((comp, src, svs, tvs, src.reader(svs)))
+                with_derivs = self.forward_derivatives and comp.can_interpolate_inputs and src.provides_derivatives
+                groups = {True: ([], []), False: ([], [])}
+                for a, b in zip(sv, tv):
+                    groups[b in self.direct[name]][0].append(a)
+                    groups[b in self.direct[name]][1].append(b)
+                for direct, (svs, tvs) in groups.items():
+                    if svs:
+                        feed = (comp, src, svs, tvs, src.reader(svs), with_derivs)
+                        (early if direct and rank[sc] < rank[name] else late).append(feed)
         return early + late
 
     # ------------------------------------------------------------ the loop
     def exchange(self) -> None:
         """Inputs of every component from the outputs at the current point."""
-        for comp, src, svars, tvars, read in self._feeds:
-            values = read()
-            derivs = None
-            if self.forward_derivatives and comp.can_interpolate_inputs and src.provides_derivatives:
-                derivs = [src.output_derivative(v) for v in svars]
-            comp.set_inputs(tvars, values, derivs)
+        for comp, src, svars, tvars, read, with_derivs in self._feeds:
+            derivs = [src.output_derivative(v) for v in svars] if with_derivs else None
+            comp.set_inputs(tvars, read(), derivs)
 
     def _row(self, struck: set[str] | None = None, previous: list[float] | None = None) -> list[float]:
         """The recorded signals now. For the sample before an event (`previous` given): a plant
@@ -322,8 +319,6 @@ class Master:
                     steps += 1
                     rollbacks += 1
                     t_next, timed = t_ev, []
-                for c in comps:
-                    c.free_state(saved[c.name])
                 if timed and t_next + self.coincidence_tol < stop:
                     # an event just after a time event, within the coincidence, is that event point
                     probe = {c.name: c.get_state() for c in comps}
@@ -335,8 +330,6 @@ class Master:
                         self._step_all(comps, t_next, t_after)
                         steps += 1
                         t_next = t_after
-                    for c in comps:
-                        c.free_state(probe[c.name])
             t = t_next
             stepped = [(c.name, kind, te, end) for c in comps for kind, te, end in c.step_events(self.coincidence_tol)]
             for name, _, _, end in stepped:
