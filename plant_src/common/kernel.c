@@ -78,7 +78,6 @@ static void evaluate(const FmuState *s, double t, const double *q, const double 
     for (int j = 0; j < NC; j++) {
         memcpy(&ev->MinvWT[j * NQ], &ev->W[j * NQ], NQ * sizeof(double));
         chol_solve(NQ, ev->L, &ev->MinvWT[j * NQ]);
-        ev->lambda[j] = 0.0;
     }
     int C[NC], nc = 0;
     for (int j = 0; j < NC; j++) if (held[j]) C[nc++] = j;
@@ -219,10 +218,20 @@ static int evaluate_unconstrained(const FmuState *s, double t, Eval *ev, Message
     return ev->ok;
 }
 
-/* The contact LCP over the held contacts and those touching with zero normal velocity decides
- * which contacts are closed. Returns 0 on failure. */
-/* The contact LCP over K, 0 <= lambda _|_ D_K lambda + W_K M^-1 F + Wdot_K v >= 0, from the
- * unconstrained evaluation ev; *scale is the size of lambda it is judged against. */
+/* The contacts the contact LCP decides on: the held ones and those touching with zero normal
+ * velocity. Returns their number. */
+static int contact_candidates(const FmuState *s, const Eval *ev, int *K) {
+    int nk = 0;
+    for (int j = 0; j < NC; j++) {
+        double w = dot(NQ, &ev->W[j * NQ], s->model.v);
+        if (s->model.closed[j] || (ev->f[j] <= gap_tol(s) && fabs(w) <= VEL_TOL)) K[nk++] = j;
+    }
+    return nk;
+}
+
+/* The contact LCP over K, 0 <= lambda _|_ D_K lambda + W_K M^-1 F + Wdot_K v >= 0 (W, M^-1 F and
+ * M^-1 W^T of ev do not depend on which contacts ev held); *scale is the size of lambda it is
+ * judged against. */
 static int contact_lcp(const Eval *ev, const int *K, int nk, double *lam, double *scale) {
     double D[NC * NC] = {0}, b[NC] = {0}, acc[NC];
     delassus(ev, K, nk, D);
@@ -234,15 +243,12 @@ static int contact_lcp(const Eval *ev, const int *K, int nk, double *lam, double
     return lcp_lemke(nk, D, b, lam, acc) == 0;
 }
 
+/* The contact LCP decides which contacts are closed. Returns 0 on failure. */
 static int decide_contacts(FmuState *s, double t, Message *err) {
     MechState *m = &s->model;
     Eval ev;
     if (!evaluate_unconstrained(s, t, &ev, err)) return 0;
-    int K[NC], nk = 0;
-    for (int j = 0; j < NC; j++) {
-        double w = dot(NQ, &ev.W[j * NQ], m->v);
-        if (m->closed[j] || (ev.f[j] <= gap_tol(s) && fabs(w) <= VEL_TOL)) K[nk++] = j;
-    }
+    int K[NC], nk = contact_candidates(s, &ev, K);
     if (nk == 0) return 1;
     double lam[NC], scale;
     if (!contact_lcp(&ev, K, nk, lam, &scale)) {
@@ -617,15 +623,14 @@ void model_outputs(FmuState *s) {
     /* Inputs set at this point may pull a closed contact (lambda < 0 held bilaterally); it opens
      * at the start of the next step. What it pushes with now is the contact LCP's answer. */
     double lam_out[NC];
-    int K[NC], nk = 0, pulled = 0;
+    int pulled = 0;
     for (int j = 0; j < NC; j++) {
         lam_out[j] = m->closed[j] ? ev.lambda[j] : 0.0;
-        if (m->closed[j]) { K[nk++] = j; pulled |= ev.lambda[j] < 0.0; }
+        pulled |= m->closed[j] && ev.lambda[j] < 0.0;     /* only set when M and D_C factored */
     }
-    Eval evu;
-    Message ignored;
+    int K[NC], nk = pulled ? contact_candidates(s, &ev, K) : 0;
     double lam[NC], scale;
-    if (pulled && evaluate_unconstrained(s, s->time, &evu, &ignored) && contact_lcp(&evu, K, nk, lam, &scale))
+    if (nk > 0 && contact_lcp(&ev, K, nk, lam, &scale))
         for (int i = 0; i < nk; i++) lam_out[K[i]] = lam[i];
     for (int j = 0; j < NC; j++) {
         s->r[IDX_GAP[j]] = ev.f[j];

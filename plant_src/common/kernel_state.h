@@ -10,7 +10,7 @@ typedef struct {
     double q[NQ], v[NQ];
     double h_try;            /* step size the integrator proposes next */
     int closed[NC];          /* contact held by the acceleration-level LCP */
-    double t_close[NC];      /* end of a summed accumulation of impacts, < 0 if none pending */
+    double t_close[NC];      /* end of a summed accumulation of impacts, INFINITY if none pending */
     int impacts;
     double t_event;
     int event_kind;
