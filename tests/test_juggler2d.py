@@ -122,7 +122,8 @@ def test_kangaroo_keeps_its_horizontal_velocity_through_every_impact(open_fmu):
 
 def test_kangaroo_hop_scenario():
     """scenarios/kangaroo_hop.toml: the swinging leg makes it hop (lift-offs, landings whose impacts
-    accumulate), and x' stays 0.5 m/s to 1e-14 through all of it."""
+    accumulate), x' stays 0.5 m/s to 1e-14 through all of it, and eq. (40)'s theta3 has
+    theta3'' = l1 lambda cos(theta1) = 0 in flight."""
     from cosim.build import ROOT
     from cosim.scenario import Scenario
     sc = Scenario(ROOT / "scenarios" / "kangaroo_hop.toml")
@@ -131,8 +132,16 @@ def test_kangaroo_hop_scenario():
     assert all(c.passed for c in checks), [str(c) for c in checks]
     assert np.max(np.abs(r["plant.vx"] - 0.5)) < 1e-14
     # the angular coordinate of eq. (40): theta3'' = l1 lambda cos(theta1) = 0 in flight
+    # (theta3 linear in time over every flight), while the hip torque swings the leg
     flight = (r["plant.on_ground"] == 0) & (r["plant.gap_ground"] > 1e-3)
-    assert flight.sum() > 50
+    edges = np.flatnonzero(np.diff(np.r_[0, flight.astype(int), 0]))
+    segments = [(a, b) for a, b in zip(edges[::2], edges[1::2]) if b - a >= 20]
+    assert len(segments) >= 2
+    for a, b in segments:
+        t, th3 = r.time[a:b], r["plant.theta3"][a:b]
+        fit = np.polyval(np.polyfit(t, th3, 1), t)
+        assert np.abs(th3 - fit).max() < 1e-9 * (1 + np.abs(th3).max()), (r.time[a], r.time[b - 1])
+    assert np.ptp(r["leg.u"][flight]) > 0.1         # the torque acts in flight: theta3 is not trivially still
 
 
 def test_juggling_through_target_points():

@@ -67,8 +67,10 @@ def test_one_impact_outcomes_fall_in_the_quadrants_of_app_b_and_c(e):
         v_rob = v + (1 if wall == 1 else -1) * rng.exponential(2.0)     # approaching
         a, b = q + v * dt, analysis.backlash_impact(v, v_rob, M1, M2, e)
         assert analysis.backlash_reachable(q, v, a, b, wall)
-        side = (a >= q) if v > 0 else (a <= q)
-        assert side and ((b < v) if wall == 2 else (b > v))
+        # and just outside the quadrant it is not: behind the object, or on the other wall's side
+        eps = 1e-6
+        assert not analysis.backlash_reachable(q, v, q - eps * np.sign(v), b, wall)
+        assert not analysis.backlash_reachable(q, v, a, v + (eps if wall == 2 else -eps), wall)
 
 
 @pytest.mark.parametrize("e", [0.0, 0.6, 1.0])
@@ -353,7 +355,7 @@ def test_problem_1_sequence_witness_agrees_with_a_brute_force_search():
     velocities decide the same sequences feasible (values on a 0.5 lattice, grid off it, so the
     grid meets every open interval the construction allows), and every witness has dt > 0."""
     rng = np.random.default_rng(7)
-    agree = 0
+    feasible = 0
     for _ in range(150):
         q, v, a, b = (rng.integers(-4, 5, size=4) * 0.5)
         for n in (1, 2, 3):
@@ -364,8 +366,8 @@ def test_problem_1_sequence_witness_agrees_with_a_brute_force_search():
                 vel = [v] + [vn for _, vn in witness]
                 assert all(dt > 0 for dt, _ in witness) and vel[-1] == b
                 assert abs(q + sum(vk * dt for vk, (dt, _) in zip(vel, witness)) - a) < 1e-12
-                agree += 1
-    assert agree > 100
+                feasible += 1
+    assert feasible > 100                       # the agreement is not only on refusals
     # the two cases review found wrongly refused
     assert analysis.backlash_sequence_witness(0, -1, 1, 2, (1, 2)) is not None
     assert analysis.backlash_sequence_witness(0, 1, 1, 0.2, (2, 1)) is not None

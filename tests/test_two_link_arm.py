@@ -146,8 +146,9 @@ def test_constrained_phase_force_error_is_divided_by_1_plus_K_f(fmus):
         assert np.abs((1 + K_f) * e - e0).max() < 1e-3 * np.abs(e0).max()
 
 
-def test_constrained_phase_rejects_a_force_gain_that_cannot_contract():
-    with pytest.raises(Exception, match="K_f = 1.2.*0 <= K_f < 1"):
+def test_constrained_phase_rejects_a_force_gain_that_cannot_contract(fmus):
+    from cosim.scenario import ScenarioError
+    with pytest.raises(ScenarioError, match="arm_constrained_force.toml.*pd.*K_f = 1.2.*0 <= K_f < 1"):
         _constrained(1.2, stop=0.01)
 
 
