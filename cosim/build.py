@@ -28,6 +28,16 @@ import fmpy
 from .spec import Spec, load_spec
 
 ROOT = Path(__file__).resolve().parent.parent
+FMU_DIR = ROOT / "fmus"
+
+
+def find_fmu(name: str, near: Path | None = None) -> tuple[Path | None, str]:
+    """An FMU given as a path (absolute, relative, or relative to `near`) or as a model name in
+    fmus/; (None, the known model names) when there is none."""
+    for candidate in (Path(name), *((near / name,) if near else ()), FMU_DIR / f"{name}.fmu"):
+        if candidate.suffix == ".fmu" and candidate.exists():
+            return candidate, ""
+    return None, ", ".join(sorted(f.stem for f in FMU_DIR.glob("*.fmu"))) or "none: run `cosim build`"
 COMMON = ROOT / "plant_src" / "common"
 FMI_HEADERS = ["fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"]
 CFLAGS = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-fvisibility=hidden", "-fPIC", "-shared"]
@@ -292,7 +302,7 @@ def build_model(model_dir: Path, out_dir: Path, build_root: Path | None = None, 
 def build_all(roots: list[Path] | None = None, out_dir: Path | None = None, force: bool = False, log=print) -> list[Path]:
     """Builds every model below ``roots`` (default: ``plant_src`` and ``controllers``) into ``out_dir``."""
     roots = roots or [ROOT / "plant_src", ROOT / "controllers"]
-    out_dir = out_dir or ROOT / "fmus"
+    out_dir = out_dir or FMU_DIR
     built = []
     for d in model_dirs(*roots):
         fmu, rebuilt = build_model(d, out_dir, force=force)

@@ -16,13 +16,12 @@ import sys
 import time
 from pathlib import Path
 
-from .build import ROOT, BuildError, build_all
+from .build import FMU_DIR, ROOT, BuildError, build_all, find_fmu
 from .fmu import FMU, FMUError
 from .master import ConfigError
 from .scenario import Scenario, ScenarioError
 from .spec import SpecError
 
-FMU_DIR = ROOT / "fmus"
 SCENARIO_DIR = ROOT / "scenarios"
 FLAGSHIP = ["billiard_pentagon.toml", "juggler1d_deadbeat.toml", "backlash_steer.toml", "arm_transition_pdplus.toml"]
 
@@ -48,14 +47,10 @@ class Progress:
 
 
 def _find_fmu(name: str) -> Path:
-    p = Path(name)
-    if p.suffix == ".fmu" and p.exists():
-        return p
-    candidate = FMU_DIR / f"{name}.fmu"
-    if candidate.exists():
-        return candidate
-    known = ", ".join(sorted(f.stem for f in FMU_DIR.glob("*.fmu"))) or "none: run `cosim build`"
-    raise SystemExit(f"cosim: no FMU '{name}' (known: {known})")
+    path, known = find_fmu(name)
+    if path is None:
+        raise SystemExit(f"cosim: no FMU '{name}' (known: {known})")
+    return path
 
 
 def _parse_sets(items: list[str]) -> dict[str, float]:

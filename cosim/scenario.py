@@ -34,12 +34,11 @@ from pathlib import Path
 import numpy as np
 
 from .block import Block
-from .build import ROOT
+from .build import ROOT, find_fmu
 from .components import BlockComponent, FMUComponent
 from .fmu import FMU
 from .master import Connection, ConfigError, Master, Result
 
-FMU_DIR = ROOT / "fmus"
 
 TOP_KEYS = {"scenario", "time", "events", "components", "connections", "record", "plots", "checks", "variants"}
 SCENARIO_KEYS = {"title", "paper", "equations", "figure", "description"}
@@ -282,11 +281,9 @@ class Scenario:
 
     # ------------------------------------------------------------ building and running
     def _fmu_path(self, name: str, where: str) -> Path:
-        cand = [Path(name), self.path.parent / name, FMU_DIR / f"{name}.fmu"]
-        for c in cand:
-            if c.suffix == ".fmu" and c.exists():
-                return c
-        known = ", ".join(sorted(f.stem for f in FMU_DIR.glob("*.fmu"))) or "none: run `cosim build`"
+        path, known = find_fmu(name, self.path.parent)
+        if path is not None:
+            return path
         raise ScenarioError(f"{self.path}: {where}.fmu = {name!r}: no such FMU (known: {known})")
 
     def _block(self, ref: str, where: str, params: dict) -> Block:
