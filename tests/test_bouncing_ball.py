@@ -26,13 +26,15 @@ def ball(open_fmu):
 
 @pytest.mark.parametrize("e", [0.5, 0.8, 0.95])
 def test_impact_times_and_accumulation_match_closed_form(ball, e):
-    expected, t_inf = closed_form_impacts(e, n=30)
+    # impacts are located until the next bounce would rise less than zeno_gap (1e-10 m): the
+    # first k with h0 e^(2k) < zeno_gap (17, 52 and 225 for these e); the tail is then summed
+    n = int(np.ceil(np.log(1e-10) / (2 * np.log(e))))
+    expected, t_inf = closed_form_impacts(e, n=n)
     ball.initialize(parameters={"e": e})
     r = simulate_plant(ball, t_inf + 2.0, 0.01)
     located = r.impact_times()
-    n = min(30, len(located))
-    assert n >= 17  # e = 0.5 sums its tail after 17 located impacts, the others after more than 30
-    np.testing.assert_allclose(located[:n], expected[:n], rtol=0, atol=1e-12)
+    assert len(located) == n
+    np.testing.assert_allclose(located, expected, rtol=0, atol=1e-12)
     closed = [t for t, kind in r.events if kind == "contact closed"]
     assert len(closed) == 1
     assert abs(closed[0] - t_inf) < 1e-9
