@@ -30,10 +30,18 @@ def test_the_falling_arm_conserves_energy_with_elastic_impacts(open_fmu):
     flight and impacts, which checks M, the Coriolis terms and gravity against each other."""
     arm = open_fmu("TwoLinkArm")
     arm.initialize(parameters={**P, "en": 1.0})
-    r = simulate_plant(arm, 2.0, 0.01, outputs=["energy", "y"])
+    r = simulate_plant(arm, 2.0, 0.01, outputs=["energy", "y", "theta1", "theta2", "omega1", "omega2"])
     assert r["impacts"][-1] >= 1
     assert np.ptp(r["energy"]) / abs(r["energy"][0]) < 1e-9
     assert r["y"].min() > -1e-12
+    # and the FMU's energy output is the energy of the state, computed here on its own: kinetic
+    # 1/2 w^T M(theta2) w, potential g (m1 l1/2 sin th1 + m2 (l1 sin th1 + l2/2 sin(th1 + th2)))
+    th1, th2, w1, w2 = (r[n] for n in ("theta1", "theta2", "omega1", "omega2"))
+    kinetic = np.array([0.5 * w @ joint_inertia(t2) @ w for t2, w in zip(th2, np.c_[w1, w2])])
+    potential = 9.8 * (P["m1"] * P["l1"] / 2 * np.sin(th1)
+                       + P["m2"] * (P["l1"] * np.sin(th1) + P["l2"] / 2 * np.sin(th1 + th2)))
+    np.testing.assert_allclose(r["energy"], kinetic + potential, rtol=0, atol=1e-12)
+    assert np.ptp(kinetic) > 0.1                     # the energy moves between the two forms
 
 
 @pytest.mark.parametrize("en", [0.0, 0.4, 0.7])
