@@ -1,26 +1,44 @@
-"""The supervisor of bourgeot-brogliato-2005 Fig. 8 for one cycle's way down: free motion, the
-transition phase I_k that hits the ground on purpose, and the constrained phase, around the PD+
-law of eq. (18) (controllers/arm_pdplus.py), and the take-off of Sec. 3.3-3.4. The cyclic task
-(several cycles, V(tau_0^k) per cycle) is not here yet.
+"""The supervisor of bourgeot-brogliato-2005 Fig. 8: the cyclic task of eq. (5) (free motion,
+transition phase I_k that hits the ground on purpose, constrained phase, take-off), around the
+PD+ law of eq. (18) (controllers/arm_pdplus.py) or the Slotine-Li law (controllers/arm_slotine_li.py).
 
+Cycle k repeats every period P of the circle c(t) (x_d = xc + r cos(2 pi t/P), y_d = yc + r sin).
 Phases (output `phase`) and what switches them:
-  0 free (U_nc on the circle) until the time event tau_0;
-  1 transition before the first impact: at tau_0, V(tau_0) of eq. (17) is taken, q_2d* = x_d(tau_0)
-    is frozen, and q_1d* follows the cubic (A.5) from y_d(tau_0) down to -alpha V(tau_0),
-        q_1d*(s) = y_d(tau_0) - [y_d(tau_0) + alpha V(tau_0)] (3 s^2 - 2 s^3),  s = (t - tau_0)/delta,
-    reached with zero slope at tau_1 = tau_0 + delta and held;
+  0 free, q_d = c(t), until the time event tau_0^k = tau0 + k P;
+  1 transition before the first impact: at tau_0^k, V(tau_0^k) of eq. (17) (of eq. 42 for
+    Slotine-Li) is taken and q_d* leaves the circle with its value, slope and curvature (q_d* is
+    C^2 on [tau_0, t_0), Sec. 3.2): over `delta` seconds both coordinates stop along quintics,
+    q_1d* at the ground (0 with zero slope: the approach is tangential, as the impactless
+    alpha = 0 design of Sec. 3.2) and q_2d* at its natural stopping point
+    x* = x_d + x_d' delta/2 + x_d'' delta^2/12 (q_2d*' = 0 at t_0^k, where q_1d* = 0); then q_1d*
+    descends by the cubic (A.5) from 0 to the depth -d_k over `Delta` seconds and is held,
+        q_1d*(s) = -d_k (3 s^2 - 2 s^3),  s = (t - tau_0^k - delta)/Delta,  d_k = alpha V(tau_0^k)^p
+    (output `depth`). p = 1 is eq. (19) as printed; p = 1/2 is the Siconos example's choice (its
+    plugin uses alpha sqrt(V_1)). The end effector meets the ground with the tracking error's
+    velocity, O(V^1/2); the flights after it are short only if the virtual pull gamma1 d_k beats
+    that velocity (a rebound rises about v/omega, omega^2 = gamma1/M_11), i.e. d_k >> V^1/2:
+    with p = 1/2 this holds however small V gets (the scaling behind Remark 7's condition
+    alpha V_1 > sqrt(V_2/gamma1 gamma2)); with p = 1 the pull fades like V and the accumulation
+    outlasts the half period once tracking has converged (measured in tests/test_arm_cycles.py);
   2 transition after the first impact t_0 (the plant's event): eq. (19), q_d = (0, q_2d*) for V and
-    q_d* = (-alpha V(tau_0), q_2d*) for the law, a virtual potential force that presses on the
-    ground; the impacts accumulate and the plant reports the end t_inf ("contact closed");
-  3 constrained from t_f = max(t_inf, tau_0 + Delta): U_c with q_d = q_d* = (0, x_d(t)) and the
-    desired force lambda_d; from the time event t_takeoff, lambda_d(t) decreases at `ramp` N/s,
-    past zero if need be (Fig. 7), until the plant's contact LCP lets go ("detachment"): by
-    Claim 4 (eqs. 25-26) that is when b = D M^-1 [-F + U_nc - D^T (1 + K_f) lambda_d] turns
-    positive (output `b`, from the block's own model);
-  4 free after take-off t_d: q_1d rises as the cubic lift (3 s^2 - 2 s^3), s = (t - t_d)/T, x_d
-    frozen, with T chosen so that its initial acceleration 6 lift/T^2 satisfies (31),
-    q_1d''(t_d+) >= max(0, -[M^-1]_11 (1 + K_f) lambda_d(t_d-)).
-The times of each switch are kept in `log` [(phase, t)] and output (`t_first_impact`, `t_inf`).
+    q_d* = (-d_k, q_2d*) for the law, q_2d* frozen where it was at t_0: a virtual potential force
+    that presses on the ground; the impacts accumulate and the plant reports their end t_inf
+    ("contact closed");
+  3 constrained from t_f = t_inf (U_c is switched only once the contact is closed, Remark 4):
+    U_c with q_d = q_d* = (0, q_2d(t)), where q_2d leaves q_2d* for x_d(t) by the blend B below
+    over `rejoin` seconds (no jump back to the circle, which would pull the end effector off the
+    ground), and the desired force lambda_d; from the time event t_takeoff^k = t_takeoff + k P,
+    lambda_d(t) decreases at `ramp` N/s, past zero if need be (Fig. 7), until the plant's contact
+    LCP lets go ("detachment"): by Claim 4 (eqs. 25-26) that is when
+    b = D M^-1 [-F + U_nc - D^T (1 + K_f) lambda_d] turns positive (output `b`, from the block's
+    own model);
+  4 free after take-off t_d: q_1d = 1/2 a (t - t_d)^2 blended by B into y_d(t), with
+        a = max(0, -[M^-1]_11 (1 + K_f) lambda_d(t_d-)) + lift_accel,
+    so that q_1d(t_d+) = q_1d'(t_d+) = 0 and q_1d''(t_d+) = a meets condition (31) with the
+    margin lift_accel; at t_d + rejoin the blend ends on c(t) and the next cycle's phase 0 begins.
+The blend B from a trajectory g to c is (1 - h) g + h c with h(s) = 10 s^3 - 15 s^4 + 6 s^5,
+s = (t - t_s)/rejoin: it starts with the value, slope and curvature of g and ends with those of c.
+The times of each switch are kept in `log` [(phase, t)] and V(tau_0^k) in `V_cycles`.
 """
 import math
 
@@ -29,89 +47,158 @@ import numpy as np
 from arm_pdplus import ArmPDPlus
 
 
+def smoothstep5(s, T):
+    """h, h', h'' (in t, s = (t - t_s)/T) of the quintic 10 s^3 - 15 s^4 + 6 s^5 on [0, 1]."""
+    if s >= 1.0:
+        return 1.0, 0.0, 0.0
+    s = max(s, 0.0)
+    return (s ** 3 * (10 - 15 * s + 6 * s * s), 30 * s * s * (1 - s) ** 2 / T,
+            60 * s * (1 - s) * (1 - 2 * s) / T ** 2)
+
+
+def quintic(a, b, T, tau):
+    """(p, p', p'') at tau in [0, T] of the quintic from a = (p, p', p'') at 0 to b at T."""
+    (p0, v0, a0), (p1, v1, a1) = a, b
+    dp = p1 - p0
+    c3 = 10 * dp - (6 * v0 + 4 * v1) * T - (1.5 * a0 - 0.5 * a1) * T * T
+    c4 = -15 * dp + (8 * v0 + 7 * v1) * T + (1.5 * a0 - a1) * T * T
+    c5 = 6 * dp - 3 * (v0 + v1) * T - 0.5 * (a0 - a1) * T * T
+    s = min(max(tau / T, 0.0), 1.0)
+    return (p0 + v0 * T * s + 0.5 * a0 * T * T * s * s + c3 * s ** 3 + c4 * s ** 4 + c5 * s ** 5,
+            v0 + a0 * T * s + (3 * c3 * s * s + 4 * c4 * s ** 3 + 5 * c5 * s ** 4) / T,
+            a0 + (6 * c3 * s + 12 * c4 * s * s + 20 * c5 * s ** 3) / (T * T))
+
+
+def blend(h, g, c):
+    """(q, q', q'') of (1 - h) g + h c for h = (h, h', h'') and g, c = (q, q', q'')."""
+    (h0, h1, h2), (g0, g1, g2), (c0, c1, c2) = h, g, c
+    return ((1 - h0) * g0 + h0 * c0, (1 - h0) * g1 + h0 * c1 + h1 * (c0 - g0),
+            (1 - h0) * g2 + h0 * c2 + 2 * h1 * (c1 - g1) + h2 * (c0 - g0))
+
+
 class ArmSupervisor(ArmPDPlus):
-    outputs = ArmPDPlus.outputs + ("phase", "V_tau0", "t_first_impact", "t_inf", "y_star", "lambda_d_now", "b",
-                                   "t_d")
+    outputs = ArmPDPlus.outputs + ("phase", "cycle", "V_tau0", "depth", "t_first_impact", "t_inf", "y_star",
+                                   "lambda_d_now", "b", "t_d")
     parameters = {**ArmPDPlus.parameters, "tau0": 4.0, "delta": 0.4, "Delta": 1.0, "alpha": 100.0,
-                  "t_takeoff": math.inf, "ramp": 20.0, "lift": 0.1, "start_phase": 0.0}
-    units = {**ArmPDPlus.units, "phase": "1", "V_tau0": "J", "t_first_impact": "s", "t_inf": "s", "y_star": "m", "lambda_d_now": "N", "b": "m/s2", "t_d": "s",
-             "t_takeoff": "s", "ramp": "N/s", "lift": "m", "start_phase": "1", "tau0": "s",
-             "delta": "s", "Delta": "s", "alpha": "m/J"}
+                  "depth_power": 1.0, "t_takeoff": math.inf, "ramp": 20.0, "lift_accel": 0.2, "rejoin": 1.0,
+                  "start_phase": 0.0}
+    units = {**ArmPDPlus.units, "phase": "1", "cycle": "1", "V_tau0": "J", "depth": "m", "t_first_impact": "s",
+             "t_inf": "s", "y_star": "m", "lambda_d_now": "N", "b": "m/s2", "t_d": "s", "t_takeoff": "s",
+             "ramp": "N/s", "lift_accel": "m/s2", "rejoin": "s", "start_phase": "1", "tau0": "s", "delta": "s",
+             "Delta": "s", "depth_power": "1"}
 
     def start(self, t):
-        if not (self.delta > 0 and self.Delta > 0 and self.alpha >= 0):
-            raise ValueError(f"ArmSupervisor: delta = {self.delta}, Delta = {self.Delta} must be > 0 and "
-                             f"alpha = {self.alpha} >= 0")
+        if not (self.delta > 0 and self.Delta > 0 and self.rejoin > 0 and self.alpha >= 0
+                and self.lift_accel > 0 and 0 < self.depth_power <= 1):
+            raise ValueError(f"ArmSupervisor: delta = {self.delta}, Delta = {self.Delta}, rejoin = {self.rejoin} and "
+                             f"lift_accel = {self.lift_accel} must be > 0, alpha = {self.alpha} >= 0 and "
+                             f"depth_power = {self.depth_power} in (0, 1]")
         if self.start_phase not in (0.0, 3.0):
             raise ValueError(f"ArmSupervisor: start_phase = {self.start_phase}: 0 (free) or 3 (on the ground)")
         self.constrained = 1.0 if self.start_phase == 3.0 else 0.0
         super().start(t)
         self.phase, self.log = int(self.start_phase), [(int(self.start_phase), t)]
-        self.V0 = self.y0 = self.x_star = math.nan
+        self.k, self.V_cycles = 0, []
+        self.V0 = self.x_stop = self.x_star = self.depth = math.nan
+        self.stop_from = None
         self.t0 = self.t_inf = self.t_f = self.t_d = math.nan
-        self.lift_T = math.nan
+        self.a_lift = math.nan
+
+    def circle(self, t):
+        """c(t) in q = (y, x), with its first two derivatives, whatever the phase."""
+        w = 2 * math.pi / self.P
+        c, s = math.cos(w * t), math.sin(w * t)
+        return (np.array([self.yc + self.r * s, self.xc + self.r * c]), np.array([self.r * w * c, -self.r * w * s]),
+                np.array([-self.r * w * w * s, -self.r * w * w * c]))
+
+    def tau0_k(self):
+        return self.tau0 + self.k * self.P
 
     def desired_force(self, t):
-        return self.lambda_d - self.ramp * max(0.0, t - self.t_takeoff)
+        return self.lambda_d - self.ramp * max(0.0, t - (self.t_takeoff + self.k * self.P))
 
     def _switch(self, phase, t):
         self.phase = phase
         self.log.append((phase, t))
 
+    def _on_ground_x(self, t):
+        """q_2d(t) of the constrained phase and after: q_2d* blended into x_d(t) from t_f."""
+        c = tuple(v[1] for v in self.circle(t))
+        if math.isnan(self.t_f):
+            return c
+        return blend(smoothstep5((t - self.t_f) / self.rejoin, self.rejoin), (self.x_star, 0.0, 0.0), c)
+
+    def transition_path(self, t):
+        """q_d* = (q_1d*, q_2d*) on [tau_0, t_0) with its derivatives: the stop, then (A.5)."""
+        ts = self.tau0_k() + self.delta
+        if t < ts:
+            y = quintic(self.stop_from[0], (0.0, 0.0, 0.0), self.delta, t - self.tau0_k())
+            x = quintic(self.stop_from[1], (self.x_stop, 0.0, 0.0), self.delta, t - self.tau0_k())
+        else:
+            s = min((t - ts) / self.Delta, 1.0)
+            inside = s < 1.0
+            y = (-self.depth * (3 * s * s - 2 * s ** 3), -self.depth * (6 * s - 6 * s * s) / self.Delta if inside else 0.0,
+                 -self.depth * (6 - 12 * s) / self.Delta ** 2 if inside else 0.0)
+            x = (self.x_stop, 0.0, 0.0)
+        return tuple(np.array([yy, xx]) for yy, xx in zip(y, x))
+
     def targets(self, t):
-        if self.phase == 0 or self.phase == 3:
+        if self.phase == 0:
             return super().targets(t)
-        zero = np.zeros(2)
-        if self.phase == 4:
-            s = min((t - self.t_d) / self.lift_T, 1.0)
-            T, h = self.lift_T, self.lift
-            y = h * (3 * s * s - 2 * s ** 3)
-            dy, ddy = (h * (6 * s - 6 * s * s) / T, h * (6 - 12 * s) / T ** 2) if s < 1.0 else (0.0, 0.0)
-            d = (np.array([y, self.x_star]), np.array([dy, 0.0]), np.array([ddy, 0.0]))
-            return d, d
-        bottom = -self.alpha * self.V0
         if self.phase == 1:
-            s = min(max((t - self.tau0) / self.delta, 0.0), 1.0)
-            span = self.y0 - bottom
-            inside = 0.0 < s < 1.0
-            y = self.y0 - span * (3 * s * s - 2 * s ** 3)
-            dy = -span * (6 * s - 6 * s * s) / self.delta if inside else 0.0
-            ddy = -span * (6 - 12 * s) / self.delta ** 2 if inside else 0.0
-            d = (np.array([y, self.x_star]), np.array([dy, 0.0]), np.array([ddy, 0.0]))
+            d = self.transition_path(t)
             return d, d
-        return ((np.array([0.0, self.x_star]), zero, zero), (np.array([bottom, self.x_star]), zero, zero))
+        zero = np.zeros(2)
+        if self.phase == 2:
+            return ((np.array([0.0, self.x_star]), zero, zero), (np.array([-self.depth, self.x_star]), zero, zero))
+        x = self._on_ground_x(t)
+        y = (0.0, 0.0, 0.0)
+        if self.phase == 4:
+            tau = t - self.t_d
+            lift = (0.5 * self.a_lift * tau * tau, self.a_lift * tau, self.a_lift)
+            y = blend(smoothstep5(tau / self.rejoin, self.rejoin), lift, tuple(v[0] for v in self.circle(t)))
+        d = tuple(np.array([yy, xx]) for yy, xx in zip(y, x))
+        return d, d
 
     def next_event(self, t):
-        later = [x for x in (self.tau0 if self.phase == 0 else math.nan,
-                             self.tau0 + self.delta if self.phase == 1 else math.nan,
-                             self.t_f if self.phase == 2 else math.nan,
-                             self.t_takeoff if self.phase == 3 else math.nan) if x > t]
+        t1 = self.tau0_k() + self.delta
+        later = [x for x in (self.tau0_k() if self.phase == 0 else math.nan,
+                             t1 if self.phase == 1 else math.nan,
+                             t1 + self.Delta if self.phase == 1 else math.nan,
+                             self.t_takeoff + self.k * self.P if self.phase == 3 else math.nan,
+                             self.t_d + self.rejoin if self.phase == 4 else math.nan) if x > t]
         return min(later) if later else math.inf
 
     def event(self, t, events, u):
         kinds = {kind for _, kind in events}
-        if self.phase == 0 and t >= self.tau0:
+        if self.phase == 0 and t >= self.tau0_k():
             self.V0 = self.lyapunov(t, u)
-            (qd_, _, _), _ = super().targets(t)
-            self.y0, self.x_star = qd_
+            self.V_cycles.append(self.V0)
+            self.depth = self.alpha * self.V0 ** self.depth_power
+            c = self.circle(t)
+            self.stop_from = tuple(tuple(float(v[i]) for v in c) for i in (0, 1))
+            x0, v0, a0 = self.stop_from[1]
+            self.x_stop = x0 + v0 * self.delta / 2 + a0 * self.delta ** 2 / 12
+            self.t0 = self.t_inf = self.t_f = self.t_d = math.nan
             self._switch(1, t)
         if self.phase == 1 and "impact" in kinds:
             self.t0 = t
+            self.x_star = float(self.transition_path(t)[0][1])
             self._switch(2, t)
-        if self.phase == 2 and "contact closed" in kinds and math.isnan(self.t_inf):
-            self.t_inf = t
-            self.t_f = max(t, self.tau0 + self.Delta)
-        if self.phase == 2 and t >= self.t_f:
+        if self.phase == 2 and "contact closed" in kinds:
+            self.t_inf = self.t_f = t
             self.constrained = 1.0
             self._switch(3, t)
         if self.phase == 3 and "detachment" in kinds:
             self.t_d = t
             q, _, Mt, *_ = self.task(u)
             need = max(0.0, -np.linalg.inv(Mt)[0, 0] * (1 + self.K_f) * self.desired_force(t))
-            self.lift_T = min(1.0, math.sqrt(6 * self.lift / need)) if need > 0 else 1.0
-            self.x_star = q[1]
+            self.a_lift = need + self.lift_accel
             self.constrained = 0.0
             self._switch(4, t)
+        if self.phase == 4 and t >= self.t_d + self.rejoin:
+            self.k += 1
+            self._switch(0, t)
 
     def claim4_b(self, t, law):
         """b of Claim 4 (eq. 25), D M^-1 [-F + U_nc - D^T (1 + K_f) lambda_d]: the contact
@@ -122,6 +209,7 @@ class ArmSupervisor(ArmPDPlus):
 
     def more_outputs(self, t, law):
         on_ground = self.phase == 3
-        return {"phase": float(self.phase), "V_tau0": self.V0, "t_first_impact": self.t0, "t_inf": self.t_inf,
-                "y_star": law["q_star"][0], "lambda_d_now": self.desired_force(t) if on_ground else 0.0,
+        return {"phase": float(self.phase), "cycle": float(self.k), "V_tau0": self.V0, "depth": self.depth,
+                "t_first_impact": self.t0, "t_inf": self.t_inf, "y_star": law["q_star"][0],
+                "lambda_d_now": self.desired_force(t) if on_ground else 0.0,
                 "b": self.claim4_b(t, law) if on_ground else math.nan, "t_d": self.t_d}
