@@ -18,6 +18,8 @@ figure). Layout::
     [[plots]]       file, title, x ("time" or a signal), y = [signals], styles, labels
     [[checks]]      name, kind (bound | impact_times | at_impacts | events | conservation | reference), ...
     [variants.NAME] tables that replace or extend the above: `cosim run --variant NAME`
+    base = "other.toml"   (first line) this file's tables replace or extend those of other.toml
+                    (a path relative to this file; its variants are not inherited)
 
 Every error names the file, the key and what would be valid.
 """
@@ -40,7 +42,7 @@ from .fmu import FMU
 from .master import Connection, ConfigError, Master, Result
 
 
-TOP_KEYS = {"scenario", "time", "events", "components", "connections", "record", "plots", "checks", "variants"}
+TOP_KEYS = {"base", "scenario", "time", "events", "components", "connections", "record", "plots", "checks", "variants"}
 SCENARIO_KEYS = {"title", "paper", "equations", "figure", "description"}
 TIME_KEYS = {"start", "stop", "step"}
 EVENT_KEYS = {"locate", "time_events", "coincidence", "min_interval", "indicators", "forward_derivatives"}
@@ -146,6 +148,29 @@ def _merge(base: dict, over: dict) -> dict:
     return out
 
 
+def _read_with_base(path: Path, chain: tuple) -> dict:
+    """The file's tables, merged over those of its `base` file (recursively)."""
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        where = f"{chain[-1]}: base = '{path.name}'" if chain else f"{path}"
+        raise ScenarioError(f"{where}: no such scenario file") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ScenarioError(f"{path}: not valid TOML: {err}") from None
+    _keys(data, TOP_KEYS, "", path)
+    base = data.pop("base", None)
+    if base is None:
+        return data
+    if not isinstance(base, str):
+        raise ScenarioError(f"{path}: 'base' = {base!r} must be the file name of another scenario")
+    target = (path.parent / base).resolve()
+    if target in chain or target == path.resolve():
+        raise ScenarioError(f"{path}: base = '{base}' makes a cycle ({' -> '.join(str(c) for c in chain + (path,))})")
+    inherited = _read_with_base(target, chain + (path.resolve(),))
+    inherited.pop("variants", None)
+    return _merge(inherited, data)
+
+
 @dataclass
 class CheckResult:
     name: str
@@ -160,13 +185,7 @@ class Scenario:
     def __init__(self, path: str | Path, variant: str | None = None, overrides: dict | None = None,
                  locate_events: bool | None = None):
         self.path = Path(path)
-        try:
-            data = tomllib.loads(self.path.read_text())
-        except FileNotFoundError:
-            raise ScenarioError(f"{self.path}: no such scenario file") from None
-        except tomllib.TOMLDecodeError as err:
-            raise ScenarioError(f"{self.path}: not valid TOML: {err}") from None
-        _keys(data, TOP_KEYS, "", self.path)
+        data = _read_with_base(self.path, ())
         variants = data.pop("variants", {})
         if not isinstance(variants, dict) or not all(isinstance(v, dict) for v in variants.values()):
             raise ScenarioError(f"{self.path}: [variants.NAME] must be tables of the scenario's own tables")

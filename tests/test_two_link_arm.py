@@ -165,7 +165,7 @@ def test_transition_phase_accumulates_impacts_that_end_at_a_finite_t_inf(fmus):
     hold; the impacts accumulate like a ball under a smooth force, successive flight durations
     shrinking by e_n = 0.7 (to 1e-3 once they are short); the plant's t_inf ("contact closed")
     agrees with the geometric sum of the remaining flights, t_N + dt_N e/(1 - e); at t_inf y = y' = 0
-    and the supervisor switches to the constrained phase at t_f = max(t_inf, tau_0 + Delta)."""
+    and the supervisor switches to the constrained phase there, t_f = t_inf (Remark 4)."""
     from cosim.build import ROOT
     from cosim.scenario import Scenario
     sc = Scenario(ROOT / "scenarios" / "arm_transition_pdplus.toml")
@@ -181,10 +181,9 @@ def test_transition_phase_accumulates_impacts_that_end_at_a_finite_t_inf(fmus):
     k = np.flatnonzero(r.time >= t_inf)[0]
     assert abs(r["arm.y"][k]) < 1e-12 and abs(r["arm.vy"][k]) < 1e-9
     assert r["pd.t_first_impact"][-1] == impacts[0] > 1.0
-    t_f = max(t_inf, 1.0 + 1.0)
     phase = r["pd.phase"]
-    assert set(phase[r.time < 1.0]) == {0.0} and set(phase[(r.time > impacts[0]) & (r.time < t_f)]) == {2.0}
-    assert set(phase[r.time > t_f]) == {3.0}
+    assert set(phase[r.time < 1.0]) == {0.0} and set(phase[(r.time > impacts[0]) & (r.time < t_inf)]) == {2.0}
+    assert set(phase[(r.time > 1.0) & (r.time < impacts[0])]) == {1.0} and set(phase[r.time > t_inf]) == {3.0}
     # V(tau_0) the supervisor took is V of eq. (17) on the circle at the arm's state at tau_0
     # (the plant's outputs in the sample before the time event), by the free-motion block
     at = np.flatnonzero((r.time == 1.0) & (r.side == -1))[0]
@@ -192,23 +191,40 @@ def test_transition_phase_accumulates_impacts_that_end_at_a_finite_t_inf(fmus):
     assert abs(r["pd.V_tau0"][-1] - pdplus_block().lyapunov(1.0, u)) < 1e-12
 
 
-def test_transition_cubic_is_A5_with_its_derivatives():
-    """q_1d* of the supervisor against (A.5) written out: q(t') = [q0 + aV](2t'^3 - 3t'^2) + q0 on
-    t' in [0, 1], held at -alpha V after; its velocity and acceleration by central differences."""
+def test_transition_path_leaves_the_circle_C2_stops_on_the_ground_then_descends_by_A5():
+    """q_d* of the supervisor in phase 1: at tau_0 it has the circle's value, slope and curvature;
+    at tau_0 + delta both coordinates are at rest, q_1d* = 0 and q_2d* = x_d + x_d' delta/2 +
+    x_d'' delta^2/12; after, q_1d* is (A.5) written out, -d (3 t'^2 - 2 t'^3), held at -d from
+    tau_1 = tau_0 + delta + Delta; velocity and acceleration against central differences."""
     from cosim.build import ROOT
     from cosim.scenario import load_module
-    sup = load_module(ROOT / "controllers" / "arm_supervisor.py").ArmSupervisor(tau0=1.0, delta=0.4, alpha=100.0)
+    sup = load_module(ROOT / "controllers" / "arm_supervisor.py").ArmSupervisor(tau0=4.8, delta=0.4, Delta=1.0,
+                                                                               alpha=100.0, depth_power=0.5)
     sup.start(0.0)
-    sup.phase, sup.V0, sup.y0, sup.x_star = 1, 0.0125, 0.06, 0.6
-    aV = 100.0 * 0.0125
+    u = {"theta1": 0.72, "theta2": -1.45, "omega1": 0.01, "omega2": -0.02, "lambda": 0.0}
+    sup.event(4.8, [], u)
+    d = sup.depth
+    assert sup.phase == 1 and abs(d - 100.0 * sup.V0 ** 0.5) < 1e-15 and sup.V0 > 0
+    w = 2 * np.pi / 10.0
+    circ = lambda t: (np.array([0.1 * np.sin(w * t), 0.65 + 0.1 * np.cos(w * t)]),
+                      np.array([0.1 * w * np.cos(w * t), -0.1 * w * np.sin(w * t)]),
+                      -w * w * np.array([0.1 * np.sin(w * t), 0.1 * np.cos(w * t)]))
+    for got, want in zip(sup.targets(4.8)[1], circ(4.8)):
+        np.testing.assert_allclose(got, want, atol=1e-14)
+    x_stop = circ(4.8)[0][1] + circ(4.8)[1][1] * 0.2 + circ(4.8)[2][1] * 0.16 / 12
+    q, v, a = sup.targets(5.2 - 1e-12)[1]     # the stop's end (A.5 then starts with -6 d/Delta^2)
+    np.testing.assert_allclose(q, [0.0, x_stop], atol=1e-14)
+    assert np.abs(v).max() < 1e-12 and np.abs(a).max() < 1e-9
     for tp in np.linspace(0.05, 0.95, 7):
-        t = 1.0 + 0.4 * tp
-        _, (q, v, a) = sup.targets(t)
-        assert abs(q[0] - ((0.06 + aV) * (2 * tp ** 3 - 3 * tp ** 2) + 0.06)) < 1e-12 and q[1] == 0.6
-        h = 1e-5
-        qp, qm = sup.targets(t + h)[1][0][0], sup.targets(t - h)[1][0][0]
-        assert abs(v[0] - (qp - qm) / (2 * h)) < 1e-6 and abs(a[0] - (qp - 2 * q[0] + qm) / h ** 2) < 1e-2
-    assert sup.targets(1.5)[1][0][0] == -aV and sup.targets(1.5)[1][1][0] == 0.0
+        t = 5.2 + tp
+        assert abs(sup.targets(t)[1][0][0] - (-d * (3 * tp ** 2 - 2 * tp ** 3))) < 1e-14 * d
+    h = 1e-5
+    for t in np.concatenate([np.linspace(4.81, 5.19, 5), np.linspace(5.25, 6.15, 5)]):
+        (q, v, a), qp, qm = sup.targets(t)[1], sup.targets(t + h)[1][0], sup.targets(t - h)[1][0]
+        np.testing.assert_allclose(v, (qp - qm) / (2 * h), atol=1e-8)
+        np.testing.assert_allclose(a, (qp - 2 * q + qm) / h ** 2, atol=1e-4)
+    assert sup.targets(6.3)[1][0][0] == -d and sup.targets(6.3)[1][1][0] == 0.0
+    assert sup.next_event(4.8) == 5.2 and sup.next_event(5.2) == 6.2
 
 
 def test_take_off_happens_where_claim_4_says_and_never_comes_back(fmus):
