@@ -14,7 +14,9 @@ event. Our plant FMUs process an event that falls on the end of a step within th
 the event point the plant is in its post-event state; the master records a sample before the
 blocks react (with the pre-impact velocities ``*_pre`` in place of the velocities) and one after,
 then lets the blocks see the event. An event within ``coincidence_tol`` of the end of the step (a
-time event, say) is the same event point: the controller sees both at once.
+time event, say) is the same event point: the controller sees both at once. An event at the very
+start of a step (new inputs that pull a closed contact open it at once) is an event point at that
+communication point: the blocks react there and the step is taken again.
 """
 from __future__ import annotations
 
@@ -278,6 +280,15 @@ class Master:
                     t_ev = min(t_ev, last[1])
         return t_ev
 
+    def _start_events(self, comps, t: float, delivered: set) -> list[tuple[str, str]]:
+        """Events our plant FMUs processed at the very start of the step just taken (at t)."""
+        found = []
+        for c in comps:
+            last = c.last_event()
+            if last and last[1] == t and (c.name, last[0], t) not in delivered:
+                found.append((c.name, last[0]))
+        return found
+
     def run(self, start: float, stop: float, progress=None, initialize: bool = True) -> Result:
         """Runs from start to stop; with initialize=False the components go on from the state they
         are in (set up by the caller)."""
@@ -298,6 +309,7 @@ class Master:
         times, rows, sides = [start], [self._row()], [0]
         steps, rollbacks = 0, 0
         last_located = {name: -math.inf for name in self.components}
+        delivered = set()      # (component, kind, t) of events at a step's start, already seen
         t, n, h = start, 1, self.step_size
         locating = self.locate_events and bool(self.locate)
         while t < stop - eps:
@@ -311,6 +323,26 @@ class Master:
             self._step_all(comps, t, t_next)
             steps += 1
             if locating:
+                at_start = self._start_events(comps, t, delivered)
+                if at_start:
+                    # the inputs set at t changed the plant at once (a contact they pull opens): the
+                    # event is at the communication point t itself, so the blocks react there and
+                    # the step is taken again with their reaction
+                    for c in comps:
+                        c.set_state(saved[c.name])
+                    rollbacks += 1
+                    delivered |= {(name, kind, t) for name, kind in at_start}
+                    events += [(t, name, kind) for name, kind in at_start]
+                    sides[-1] = -1
+                    self.exchange()
+                    for c in comps:
+                        if hasattr(c, "on_event"):
+                            c.on_event(t, at_start)
+                    self.exchange()
+                    times.append(t)
+                    rows.append(self._row())
+                    sides.append(1)
+                    continue
                 t_ev = self._earliest_event(t, t_next, saved, before, last_located)
                 if t_ev < t_next - self.coincidence_tol:
                     for c in comps:
@@ -331,7 +363,8 @@ class Master:
                         steps += 1
                         t_next = t_after
             t = t_next
-            stepped = [(c.name, kind, te, end) for c in comps for kind, te, end in c.step_events(self.coincidence_tol)]
+            stepped = [(c.name, kind, te, end) for c in comps for kind, te, end in c.step_events(self.coincidence_tol)
+                       if (c.name, kind, te) not in delivered]
             for name, _, _, end in stepped:
                 if end:
                     last_located[name] = t

@@ -241,7 +241,7 @@ def test_take_off_happens_where_claim_4_says_and_never_comes_back(fmus):
     assert all(c.passed for c in checks), [str(c) for c in checks]
     assert r["arm.lambda"].min() >= 0.0
     (t_d,) = [t for t, c, k in r.events if c == "arm" and k == "detachment"]
-    grid = (r.side == 0) & (r.time > 2.0) & (r.time <= t_d + 1e-12)
+    grid = (r.side <= 0) & (r.time > 2.0) & (r.time <= t_d + 1e-12)   # with the sample before the event at t_d
     b = r["pd.b"][grid]
     assert np.all(b[:-1] < 0) and b[-1] > 0
     assert abs(r["pd.lambda_d_now"][grid][-1]) < 20.0 * 1e-3 + 1e-12   # within one sample of the ramp
