@@ -4,6 +4,7 @@ impact law's energy loss (eq. 4), and the jump of the tangential coordinate (eq.
 import numpy as np
 import pytest
 
+from cosim.fmu import FMUError
 from cosim.master import simulate_plant
 
 P = dict(l1=0.5, l2=0.5, m1=1.0, m2=1.0, I1=1.0, I2=1.0)
@@ -68,6 +69,36 @@ def test_impact_loses_the_energy_of_eq_4_and_jumps_the_tangent_as_eq_36(open_fmu
     assert abs((yd_post - yd_pre) + (1 + en) * yd_pre) < 1e-12
     assert abs((xd_post - xd_pre) - (1 + en) * Mt[0, 1] / Mt[1, 1] * yd_pre) < 1e-12
     assert abs(Mt[0, 1]) > 0.01                      # the coupling the paper's analysis is about
+
+
+# The state where arm_transition_pdplus with tau0 = 4.8, depth_power = 1, t_takeoff = 9.75 failed at
+# t = 29.50164 s: the supervisor had driven the arm through the stretched singularity theta2 = 0
+# and folded it (theta2 = pi - 6e-11, the end effector at the shoulder, on the ground, leaving it
+# at 223 m/s) with torques of 1e24 N m.
+FOLDED = dict(theta10=-0.5703478205355829, theta20=3.141592653525758, omega10=207.68194241665284,
+              omega20=-530.2094076300533)
+
+
+@pytest.mark.parametrize("tau", [(0.0, 0.0), (-1e6, -1e6), (-4e4, 1e4)])
+def test_the_folded_arm_leaving_the_ground_fast_steps_on(open_fmu, tau):
+    """That state is no trouble for the kernel under any torque a controller could mean."""
+    arm = open_fmu("TwoLinkArm")
+    arm.initialize(parameters={**P, "en": 0.7, **FOLDED}, start_time=29.501640282716373)
+    assert 0.0 < arm.get("y") < 1e-10 and arm.get("vy") > 200.0
+    arm.set("tau1", tau[0])
+    arm.set("tau2", tau[1])
+    r = simulate_plant(arm, 29.502, 0.00035971728362582667, outputs=["y"])
+    assert r["y"].min() > -1e-9 and arm.get("y") > 0.05
+
+
+def test_a_diverged_controller_is_named_in_the_failure(open_fmu):
+    """With the diverged torques the step cannot be integrated; the message gives them."""
+    arm = open_fmu("TwoLinkArm")
+    arm.initialize(parameters={**P, "en": 0.7, **FOLDED}, start_time=29.501640282716373)
+    arm.set("tau1", -1.957868729085483e24)
+    arm.set("tau2", -8.637675353840731e23)
+    with pytest.raises(FMUError, match=r"inputs there: tau1 = -1\.96e\+24, tau2 = -8\.64e\+23"):
+        arm.step(29.501640282716373, 0.00035971728362582667)
 
 
 def pdplus_block(**kw):

@@ -501,11 +501,28 @@ static double find_event(const FmuState *s, const Step *st) {
 
 /* ---------------------------------------------------------------- the model interface */
 
+/* Appends the inputs at t to a failure message: a diverged controller (huge inputs) fails in the
+ * same places as tight tolerances or stiff mechanics, and only the inputs tell them apart. */
+static void append_inputs(const FmuState *s, double t, Message *err) {
+#if NU > 0
+    double u[NU];
+    frame_inputs_at(s, t, u);
+    message_append(err, "; inputs there:");
+    for (int i = 0; i < NU; i++)
+        for (int k = 0; k < NVARS; k++)
+            if (MODEL_VARS[k].type == T_REAL && MODEL_VARS[k].causality == C_INPUT && MODEL_VARS[k].index == IDX_INPUT[i])
+                message_append(err, "%s %s = %.3g", i ? "," : "", MODEL_VARS[k].name, u[i]);
+#else
+    (void)s; (void)t; (void)err;
+#endif
+}
+
 static int check_loop(FmuState *s, double t, Message *err) {
     MechState *m = &s->model;
     if (t == m->t_loop) {
         if (++m->n_loop > MAX_LOOP) {
             message_set(err, "%d events at t = %.17g s without progress in time (chattering between contact modes)", MAX_LOOP, t);
+            append_inputs(s, t, err);
             return 0;
         }
     } else {
@@ -540,13 +557,15 @@ int model_do_step(FmuState *s, double t_end, Message *err) {
         }
         if (!isfinite(e)) {
             message_set(err, "the state became infinite or NaN near t = %.17g s: check the magnitudes of the parameters and inputs", t);
+            append_inputs(s, t, err);
             return 0;
         }
         double fac = e == 0.0 ? 5.0 : fmin(5.0, fmax(0.2, 0.9 * pow(e, -0.2)));
         if (e > 1.0) {
             m->h_try = h * fmin(1.0, fac);
             if (m->h_try < 1e-14 * (1.0 + fabs(t)) || t + m->h_try == t) {
-                message_set(err, "the step size fell below %.3g s at t = %.17g s (rtol and atol too tight, or stiff mechanics)", m->h_try, t);
+                message_set(err, "the step size fell below %.3g s at t = %.17g s (rtol and atol too tight, stiff mechanics, or inputs too large)", m->h_try, t);
+                append_inputs(s, t, err);
                 return 0;
             }
             continue;
