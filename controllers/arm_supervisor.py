@@ -27,8 +27,8 @@ Phases (output `phase`) and what switches them:
   3 constrained from t_f = t_inf (U_c is switched only once the contact is closed, Remark 4):
     U_c with q_d = q_d* = (0, q_2d(t)), where q_2d leaves q_2d* for x_d(t) by the blend B below
     over `rejoin` seconds (no jump back to the circle, which would pull the end effector off the
-    ground), and the desired force lambda_d; from the time event t_takeoff^k = t_takeoff + k P,
-    lambda_d(t) decreases at `ramp` N/s, past zero if need be (Fig. 7), until the plant's contact
+    ground), and the desired force lambda_d; from the time event t_takeoff^k = t_takeoff + k P
+    (or from t_f if the contact closed later), lambda_d(t) decreases at `ramp` N/s, past zero if need be (Fig. 7), until the plant's contact
     LCP lets go ("detachment"): by Claim 4 (eqs. 25-26) that is when
     b = D M^-1 [-F + U_nc - D^T (1 + K_f) lambda_d] turns positive (output `b`, from the block's
     own model);
@@ -36,6 +36,12 @@ Phases (output `phase`) and what switches them:
         a = max(0, -[M^-1]_11 (1 + K_f) lambda_d(t_d-)) + lift_accel,
     so that q_1d(t_d+) = q_1d'(t_d+) = 0 and q_1d''(t_d+) = a meets condition (31) with the
     margin lift_accel; at t_d + rejoin the blend ends on c(t) and the next cycle's phase 0 begins.
+The ground the supervisor plans with is at y = c_hat (Sec. 5.2: c_hat = c < 0 if it is believed
+lower than it is, > 0 if higher): the stop lands on it, (A.5) descends to c_hat - d_k, and the
+constrained phase holds q_1d = c_hat; the lift starts where the end effector is at t_d. With
+t_hat_inf finite, the supervisor checks at tau_0^k + n t_hat_inf (n = 1, 2, ...) that the end
+effector has reached the ground (phase 1 is over); if not, c_hat is lowered by eps_adjust and the law's target follows by (A.5) over
+Delta (the self-adjustment of Fig. 14; output `adjustments`).
 The blend B from a trajectory g to c is (1 - h) g + h c with h(s) = 10 s^3 - 15 s^4 + 6 s^5,
 s = (t - t_s)/rejoin: it starts with the value, slope and curvature of g and ends with those of c.
 The times of each switch are kept in `log` [(phase, t)] and V(tau_0^k) in `V_cycles`.
@@ -78,20 +84,21 @@ def blend(h, g, c):
 
 class ArmSupervisor(ArmPDPlus):
     outputs = ArmPDPlus.outputs + ("phase", "cycle", "V_tau0", "depth", "t_first_impact", "t_inf", "y_star",
-                                   "lambda_d_now", "b", "t_d")
+                                   "lambda_d_now", "b", "t_d", "c_hat", "adjustments")
     parameters = {**ArmPDPlus.parameters, "tau0": 4.0, "delta": 0.4, "Delta": 1.0, "alpha": 100.0,
                   "depth_power": 1.0, "t_takeoff": math.inf, "ramp": 20.0, "lift_accel": 0.2, "rejoin": 1.0,
-                  "start_phase": 0.0}
+                  "start_phase": 0.0, "c_hat": 0.0, "t_hat_inf": math.inf, "eps_adjust": 0.0}
     units = {**ArmPDPlus.units, "phase": "1", "cycle": "1", "V_tau0": "J", "depth": "m", "t_first_impact": "s",
              "t_inf": "s", "y_star": "m", "lambda_d_now": "N", "b": "m/s2", "t_d": "s", "t_takeoff": "s",
              "ramp": "N/s", "lift_accel": "m/s2", "rejoin": "s", "start_phase": "1", "tau0": "s", "delta": "s",
-             "Delta": "s", "depth_power": "1"}
+             "Delta": "s", "depth_power": "1", "c_hat": "m", "t_hat_inf": "s", "eps_adjust": "m", "adjustments": "1"}
 
     def start(self, t):
         if not (self.delta > 0 and self.Delta > 0 and self.rejoin > 0 and self.alpha >= 0
-                and self.lift_accel > 0 and 0 < self.depth_power <= 1):
+                and self.lift_accel > 0 and 0 < self.depth_power <= 1 and self.t_hat_inf >= self.delta and self.eps_adjust >= 0):
             raise ValueError(f"ArmSupervisor: delta = {self.delta}, Delta = {self.Delta}, rejoin = {self.rejoin} and "
-                             f"lift_accel = {self.lift_accel} must be > 0, alpha = {self.alpha} >= 0 and "
+                             f"lift_accel = {self.lift_accel} must be > 0, t_hat_inf = {self.t_hat_inf} >= delta, "
+                             f"alpha = {self.alpha} and eps_adjust = {self.eps_adjust} >= 0, "
                              f"depth_power = {self.depth_power} in (0, 1]")
         if self.start_phase not in (0.0, 3.0):
             raise ValueError(f"ArmSupervisor: start_phase = {self.start_phase}: 0 (free) or 3 (on the ground)")
@@ -102,7 +109,8 @@ class ArmSupervisor(ArmPDPlus):
         self.V0 = self.x_stop = self.x_star = self.depth = math.nan
         self.stop_from = None
         self.t0 = self.t_inf = self.t_f = self.t_d = math.nan
-        self.a_lift = math.nan
+        self.a_lift = self.y_lift = math.nan
+        self.descent, self.adjustments, self.adjusted_k = None, 0, 0
 
     def circle(self, t):
         """c(t) in q = (y, x), with its first two derivatives, whatever the phase."""
@@ -114,8 +122,14 @@ class ArmSupervisor(ArmPDPlus):
     def tau0_k(self):
         return self.tau0 + self.k * self.P
 
+    def ramp_start(self):
+        """t_takeoff^k, or t_f if the contact closed after it: the constrained phase starts from
+        lambda_d whenever it starts (a late t_inf does not inherit a lowered force)."""
+        planned = self.t_takeoff + self.k * self.P
+        return max(planned, self.t_f) if not math.isnan(self.t_f) else planned
+
     def desired_force(self, t):
-        return self.lambda_d - self.ramp * max(0.0, t - (self.t_takeoff + self.k * self.P))
+        return self.lambda_d - self.ramp * max(0.0, t - self.ramp_start())
 
     def _switch(self, phase, t):
         self.phase = phase
@@ -132,13 +146,15 @@ class ArmSupervisor(ArmPDPlus):
         """q_d* = (q_1d*, q_2d*) on [tau_0, t_0) with its derivatives: the stop, then (A.5)."""
         ts = self.tau0_k() + self.delta
         if t < ts:
-            y = quintic(self.stop_from[0], (0.0, 0.0, 0.0), self.delta, t - self.tau0_k())
+            y = quintic(self.stop_from[0], (self.c_hat, 0.0, 0.0), self.delta, t - self.tau0_k())
             x = quintic(self.stop_from[1], (self.x_stop, 0.0, 0.0), self.delta, t - self.tau0_k())
         else:
-            s = min((t - ts) / self.Delta, 1.0)
-            inside = s < 1.0
-            y = (-self.depth * (3 * s * s - 2 * s ** 3), -self.depth * (6 * s - 6 * s * s) / self.Delta if inside else 0.0,
-                 -self.depth * (6 - 12 * s) / self.Delta ** 2 if inside else 0.0)
+            t_start, y_from, y_to = self.descent
+            s = min(max((t - t_start) / self.Delta, 0.0), 1.0)
+            inside = 0.0 < s < 1.0
+            span = y_to - y_from
+            y = (y_from + span * (3 * s * s - 2 * s ** 3), span * (6 * s - 6 * s * s) / self.Delta if inside else 0.0,
+                 span * (6 - 12 * s) / self.Delta ** 2 if inside else 0.0)
             x = (self.x_stop, 0.0, 0.0)
         return tuple(np.array([yy, xx]) for yy, xx in zip(y, x))
 
@@ -150,24 +166,41 @@ class ArmSupervisor(ArmPDPlus):
             return d, d
         zero = np.zeros(2)
         if self.phase == 2:
-            return ((np.array([0.0, self.x_star]), zero, zero), (np.array([-self.depth, self.x_star]), zero, zero))
+            return ((np.array([self.c_hat, self.x_star]), zero, zero),
+                    (np.array([self.c_hat - self.depth, self.x_star]), zero, zero))
         x = self._on_ground_x(t)
-        y = (0.0, 0.0, 0.0)
+        y = (self.c_hat, 0.0, 0.0)
         if self.phase == 4:
             tau = t - self.t_d
-            lift = (0.5 * self.a_lift * tau * tau, self.a_lift * tau, self.a_lift)
+            lift = (self.y_lift + 0.5 * self.a_lift * tau * tau, self.a_lift * tau, self.a_lift)
             y = blend(smoothstep5(tau / self.rejoin, self.rejoin), lift, tuple(v[0] for v in self.circle(t)))
         d = tuple(np.array([yy, xx]) for yy, xx in zip(y, x))
         return d, d
+
+    def _next_check(self):
+        """When the supervisor next asks whether the contact has closed (Fig. 14's t_hat_inf)."""
+        return self.tau0_k() + (self.adjusted_k + 1) * self.t_hat_inf
 
     def next_event(self, t):
         t1 = self.tau0_k() + self.delta
         later = [x for x in (self.tau0_k() if self.phase == 0 else math.nan,
                              t1 if self.phase == 1 else math.nan,
-                             t1 + self.Delta if self.phase == 1 else math.nan,
-                             self.t_takeoff + self.k * self.P if self.phase == 3 else math.nan,
+                             self.descent[0] + self.Delta if self.phase == 1 and self.descent else math.nan,
+                             self._next_check() if self.phase == 1 else math.nan,
+                             self.ramp_start() if self.phase == 3 else math.nan,
                              self.t_d + self.rejoin if self.phase == 4 else math.nan) if x > t]
         return min(later) if later else math.inf
+
+    def _adjust(self, t):
+        """The ground not reached within t_hat_inf: it is lower than thought, by eps (Fig. 14); the
+        law's target moves down with it, by (A.5) from where it is over Delta seconds."""
+        self.c_hat -= self.eps_adjust
+        self.adjustments += 1
+        self.adjusted_k += 1
+        self.log.append(("adjust", t))
+        if self.phase == 1:
+            y_now = float(self.transition_path(t)[0][0])
+            self.descent = (max(t, self.tau0_k() + self.delta), y_now, self.c_hat - self.depth)
 
     def event(self, t, events, u):
         kinds = {kind for _, kind in events}
@@ -179,8 +212,12 @@ class ArmSupervisor(ArmPDPlus):
             self.stop_from = tuple(tuple(float(v[i]) for v in c) for i in (0, 1))
             x0, v0, a0 = self.stop_from[1]
             self.x_stop = x0 + v0 * self.delta / 2 + a0 * self.delta ** 2 / 12
+            self.descent = (t + self.delta, self.c_hat, self.c_hat - self.depth)
             self.t0 = self.t_inf = self.t_f = self.t_d = math.nan
+            self.adjusted_k = 0
             self._switch(1, t)
+        if self.phase == 1 and "impact" not in kinds and t >= self._next_check():
+            self._adjust(t)
         if self.phase == 1 and "impact" in kinds:
             self.t0 = t
             self.x_star = float(self.transition_path(t)[0][1])
@@ -194,10 +231,14 @@ class ArmSupervisor(ArmPDPlus):
             q, _, Mt, *_ = self.task(u)
             need = max(0.0, -np.linalg.inv(Mt)[0, 0] * (1 + self.K_f) * self.desired_force(t))
             self.a_lift = need + self.lift_accel
+            self.y_lift = float(q[0])
             self.constrained = 0.0
             self._switch(4, t)
         if self.phase == 4 and t >= self.t_d + self.rejoin:
             self.k += 1
+            while self.tau0_k() < t:        # a cycle that ran late skips the transitions it missed
+                self.log.append(("skipped", self.tau0_k()))
+                self.k += 1
             self._switch(0, t)
 
     def claim4_b(self, t, law):
@@ -212,4 +253,5 @@ class ArmSupervisor(ArmPDPlus):
         return {"phase": float(self.phase), "cycle": float(self.k), "V_tau0": self.V0, "depth": self.depth,
                 "t_first_impact": self.t0, "t_inf": self.t_inf, "y_star": law["q_star"][0],
                 "lambda_d_now": self.desired_force(t) if on_ground else 0.0,
-                "b": self.claim4_b(t, law) if on_ground else math.nan, "t_d": self.t_d}
+                "b": self.claim4_b(t, law) if on_ground else math.nan, "t_d": self.t_d, "c_hat": self.c_hat,
+                "adjustments": float(self.adjustments)}

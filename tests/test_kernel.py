@@ -149,7 +149,8 @@ def test_accumulation_under_a_tiny_pull_closes_at_the_closed_form_time(open_fmu,
     """A pull as small as a controller's virtual force near convergence (the arm's transition
     phase: ~1e-5 N): the impacts end at t_inf, where the contact closes once, without chattering
     between closed, detached and struck, and then presses with lambda = a / D. One communication
-    interval: the only communication points are the located events (see the xfail below)."""
+    interval: the only communication points are the located events (a grid point within gap_tol
+    of an impact strikes it early, by up to gap_tol / |w|: a known defect of settle(), see the notes)."""
     fmu, t_inf, lam = tiny_pull_probe(open_fmu, seed, a, h0)
     r = simulate_plant(fmu, 1.5 * t_inf, 1.5 * t_inf)
     kinds = [kind for _, kind in r.events]
@@ -159,15 +160,3 @@ def test_accumulation_under_a_tiny_pull_closes_at_the_closed_form_time(open_fmu,
     assert r["gap_c1"].min() >= -1e-12 * h0 and np.all(r["lambda_c1"] >= 0.0)
     assert r["closed_c1"][-1] == 1
     np.testing.assert_allclose(fmu.get("lambda_c1"), lam, rtol=1e-9)
-
-
-@pytest.mark.xfail(strict=True, reason="settle() strikes an approaching contact at a communication point "
-                   "once its gap is below gap_tol: up to gap_tol / |w| early, which is long when w is tiny")
-def test_a_grid_point_inside_gap_tol_does_not_strike_early(open_fmu):
-    """As above on a grid of t_inf / 200: grid points 119 and 143 fall within gap_tol (1e-11 m)
-    before the 3rd and 4th impacts, which approach at ~7e-8 m/s, and the impacts happen there,
-    1.2e-4 s early; t_inf comes out 2.7e-3 early (with one interval it is exact to 1e-15)."""
-    fmu, t_inf, _ = tiny_pull_probe(open_fmu, 0, 1e-5, 1e-9)
-    r = simulate_plant(fmu, 1.5 * t_inf, t_inf / 200)
-    closed = [t for t, kind in r.events if kind == "contact closed"]
-    assert len(closed) == 1 and abs(closed[0] - t_inf) < 1e-9 * t_inf

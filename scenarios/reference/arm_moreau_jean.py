@@ -35,25 +35,29 @@ over [t_k, t_{k+1}] like the master's sample-and-hold.
 
 The loop around the block, as the master (cosim/master.py) runs it on its grid t_k = k h:
 at t_k the block's output is evaluated with u = (theta, omega at t_k, lambda = P_k/h, the mean
-contact force of the previous step; the plant's lambda input of the production run is the force
-at the previous point under the previous torque: the same to O(h)); the events found in the step
+contact force over the previous step [t_{k-1}, t_k]; the production block gets the FMU's force at
+t_{k-1} under the torque of that step: the same to O(h)); the events found in the step
 [t_k, t_{k+1}] are given to block.event at t_{k+1} with the state at t_{k+1}, before the output
-there. The events:
+there (but a detachment, see below). The events:
   - "impact": a step with P > 0 after a step with P = 0, the contact not closed;
   - "contact closed": a step with P > 0 after a step with P > 0 that ends with the normal velocity
     |U_{k+1}| <= CLOSE_ACCEL h. Moreau-Jean has no accumulation point: once the flights of the
     accumulation last about a step, the impulses come every other step, then on every step,
     U alternating in sign and shrinking by e_n per step (the discrete closed contact). A flight
     that would start from U <= CLOSE_ACCEL h under the normal acceleration a_n of the pressing law
-    (a_n = lambda / (W^T M^-1 W)^-1 ~ 0.7 m/s^2 here) lasts 2 U / a_n, a few hundredths of a
-    step: no time-stepping resolves it, so the contact is closed from there. The bound also
-    makes the first sampled force P/h after the switch a force, not a percussion: the velocity
-    jump's share of it is (1 + e_n) |U_k| / (h D) <= 0.06 N (D = W^T M^-1 W ~ 0.14 /kg), and
+    (a_n = D lambda ~ 0.8 m/s^2 here, D = W^T M^-1 W ~ 0.14 /kg) lasts 2 U / a_n, about a
+    hundredth of a step: no time-stepping resolves it, so the contact is closed from there. The
+    bound also makes the first sampled force P/h after the switch a force, not a percussion: the
+    velocity jump's share of it is (1 + e_n) |U_k| / (h D) <= (1 + e_n) CLOSE_ACCEL / (e_n D)
+    ~ 0.09 N (|U_k| = |U_{k+1}| / e_n), and
     it keeps U_k small against h a_n, so that an impulse-free step afterwards means the law
     pulls (a detachment), not Newton's law letting a rebound of U_k go (U_{k+1} >= -e_n U_k).
-    The switch comes a fixed number of steps after the run starts, log(h a_n / CLOSE_ACCEL h) /
-    log(1/e_n), i.e. O(h) late, as the merged tail is;
-  - "detachment": the first step without impulse after a closed run;
+    The switch comes a number of steps after the run starts that does not depend on h,
+    log(|U_start| / CLOSE_ACCEL h) / log(1/e_n) with |U_start| <= 2 e_n a_n h (a rebound of at
+    most two steps of free fall): at most 16 steps, so O(h) late, as the merged tail is;
+  - "detachment": the first step without impulse after a closed run. The torque set at t_k opened
+    the contact, so the event is at t_k: the block reacts there and the step is taken again with
+    its reaction (the master does the same for an event at a step's very start);
   - time events: block.next_event(t_k), at the first grid point t_{k+1} >= next_event (all of the
     scenario's time events lie on the grid, where the master steps exactly to them; a time event
     is given as ("pd", "time"), the master's form, which the supervisor ignores but for the time).
@@ -65,7 +69,6 @@ motion carries the scheme's error.
 
     .venv/bin/python scenarios/reference/arm_moreau_jean.py [h] [stop]   # prints phase switches
 """
-from __future__ import annotations
 
 import math
 import sys
@@ -190,11 +193,16 @@ class Run:
     y: np.ndarray
     x: np.ndarray
     vy: np.ndarray
-    lam: np.ndarray          # P/h of the step [t_k, t_{k+1}] (the force under tau_k, as the FMU's lambda at t_k)
+    # P/h of the step [t_k, t_{k+1}]: the force under tau_k, which is what the production run
+    # records at t_k (the FMU's lambda after the exchange there, under the new torque)
+    lam: np.ndarray
     phase: np.ndarray
     V: np.ndarray
+    lambda_d: np.ndarray     # the block's lambda_d_now at t_k
     events: list = field(default_factory=list)     # (t, component, kind), as cosim's Result.events
     log: list = field(default_factory=list)        # the supervisor's own [(phase, t)]
+    # per "contact closed": (t of the impact that opened the unbroken run of impulses, t closed)
+    closings: list = field(default_factory=list)
 
     def of(self, kind):
         return [t for t, _, k in self.events if k == kind]
@@ -219,9 +227,9 @@ def simulate(h: float | None = None, stop: float = 22.0, close_accel: float = CL
 
     block.start(0.0)
     block.event(0.0, [("master", "start")], inputs(s, lam_in))
-    rec = {k: [] for k in ("time", "y", "x", "vy", "lam", "phase", "V")}
+    rec = {k: [] for k in ("time", "y", "x", "vy", "lam", "phase", "V", "lambda_d")}
     events = []
-    closed, prev_P = False, 0.0
+    closed, prev_P, run_from, closings = False, 0.0, math.nan, []
     v_close = close_accel * h
     n_found = 0
     k = 0
@@ -229,9 +237,17 @@ def simulate(h: float | None = None, stop: float = 22.0, close_accel: float = CL
         t = k * h
         u = inputs(s, lam_in)
         out = block.output(t, u)
-        te = block.next_event(t)
         s1, P = arm.step(s, (out["tau1"], out["tau2"]), h)
-        W1, W2 = arm.normal(s1[0], s1[1])
+        if P == 0.0 and closed:
+            # the torque set at t_k opens the closed contact at once: as the master does (an event
+            # at a step's very start is an event point there), the block reacts at t_k and the
+            # step is taken again with its reaction
+            closed = False
+            events.append((t, "arm", "detachment"))
+            block.event(t, [("arm", "detachment")], u)
+            out = block.output(t, u)
+            s1, P = arm.step(s, (out["tau1"], out["tau2"]), h)
+        te = block.next_event(t)
         rec["time"].append(t)
         rec["y"].append(arm.gap(s[0], s[1]))
         rec["x"].append(arm.x(s[0], s[1]))
@@ -239,19 +255,20 @@ def simulate(h: float | None = None, stop: float = 22.0, close_accel: float = CL
         rec["lam"].append(P / h)
         rec["phase"].append(out["phase"])
         rec["V"].append(out["V"])
+        rec["lambda_d"].append(out["lambda_d_now"])
         t1 = (k + 1) * h
+        W1, W2 = arm.normal(s1[0], s1[1])
         U1 = W1 * s1[2] + W2 * s1[3]
         here = []
         if P > 0.0 and not closed:
             if prev_P == 0.0:
                 here.append(("arm", "impact"))
+                run_from = t1
             elif abs(U1) <= v_close:
                 here.append(("arm", "contact closed"))
+                closings.append((run_from, t1))
                 closed = True
                 n_found += 1
-        elif P == 0.0 and closed:
-            here.append(("arm", "detachment"))
-            closed = False
         if te <= t1 + eps:
             here.append(("pd", "time"))
         prev_P = P
@@ -265,7 +282,7 @@ def simulate(h: float | None = None, stop: float = 22.0, close_accel: float = CL
         if until_closed is not None and n_found >= until_closed:
             break
     return Run(np.array(rec["time"]), np.array(rec["y"]), np.array(rec["x"]), np.array(rec["vy"]),
-               np.array(rec["lam"]), np.array(rec["phase"]), np.array(rec["V"]), events, list(block.log))
+               np.array(rec["lam"]), np.array(rec["phase"]), np.array(rec["V"]), np.array(rec["lambda_d"]), events, list(block.log), closings)
 
 
 if __name__ == "__main__":
