@@ -1,0 +1,84 @@
+"""Robustness of the cyclic task to the ground's position (bourgeot-brogliato-2005 Sec. 5.2,
+Figs. 12-14): scenarios/arm_constraint_low.toml (c < 0), arm_constraint_high.toml (c > 0) and
+arm_constraint_selfadjust.toml. The closed forms checked:
+  - on the ground U_c holds q_1d = c, so the normal row of eq. (18) gives
+    (1 + K_f)(lambda - lambda_d) = gamma1 (-c) - r: lambda = lambda_d - gamma1 c / (1 + K_f)
+    up to the tangential residual r (|r| / (1 - K_f) <= 5e-3 N here, tests/test_arm_cycles.py);
+  - where the arm cannot reach the ground (c > 0, depth < c) the PD law's fixed point is the target
+    itself: y -> c - d_k, d_k = alpha V(tau_0^k)^(1/2), the plant's y against the law's target;
+  - the self-adjustment lowers c_hat by eps at tau_0^k + n t_hat_inf while phase 1 lasts.
+"""
+import numpy as np
+import pytest
+
+from cosim.build import ROOT
+from cosim.scenario import Scenario
+
+GAMMA1, K_F, LAMBDA_D, P, TAU0, T_TAKEOFF = 8.0, 0.5, 5.0, 10.0, 4.8, 9.75
+
+
+@pytest.fixture(scope="module")
+def runs(fmus):
+    out = {}
+    for name in ("low", "high", "selfadjust"):
+        sc = Scenario(ROOT / "scenarios" / f"arm_constraint_{name}.toml")
+        r = sc.run()
+        checks = sc.evaluate(r)
+        assert all(c.passed for c in checks), [str(c) for c in checks]
+        out[name] = r
+    return out
+
+
+def _events(r, kind, lo, hi):
+    return np.array([t for t, c, k in r.events if c == "arm" and k == kind and lo <= t < hi])
+
+
+def _ground_force(r, k):
+    (t_inf,) = _events(r, "contact closed", TAU0 + k * P, TAU0 + (k + 1) * P)
+    # the sampled force loop contracts by K_f per step: settled to 1e-6 after 20 steps
+    on = (r.side == 0) & (r.time > t_inf + 0.02) & (r.time < T_TAKEOFF + k * P)
+    assert on.sum() >= 5
+    return r["arm.lambda"][on]
+
+
+def test_ground_too_low_presses_harder_and_keeps_rebounding(runs):
+    r, c = runs["low"], -0.01
+    for k in range(4):
+        lam = _ground_force(r, k)
+        np.testing.assert_allclose(lam, LAMBDA_D - GAMMA1 * c / (1 + K_F), atol=5e-3)
+        imp = _events(r, "impact", TAU0 + k * P, TAU0 + (k + 1) * P)
+        # not tangential: a first rebound of about a second or more in every cycle, not only the first
+        assert len(imp) >= 10 and imp[1] - imp[0] > 0.1
+    V = [r["pd.V_tau0"][np.searchsorted(r.time, TAU0 + k * P + 0.1)] for k in range(4)]
+    assert max(V[1:]) < 1e-6 and min(V[1:]) > 1e-9          # bounded, not converging to 0
+
+
+def test_ground_too_high_is_reached_once_then_the_arm_hovers_at_c_minus_the_depth(runs):
+    r, c = runs["high"], 0.03
+    np.testing.assert_allclose(_ground_force(r, 0), LAMBDA_D - GAMMA1 * c / (1 + K_F), atol=5e-3)
+    for k in (1, 2, 3):
+        at = np.searchsorted(r.time, TAU0 + k * P + 4.0)       # 4 s into the transition: settled
+        depth = r["pd.depth"][at]
+        assert 0 < depth < c
+        assert abs(r["arm.y"][at] - (c - depth)) < 1e-4
+        assert r["pd.phase"][at] == 1.0
+
+
+def test_self_adjustment_lowers_the_estimate_by_eps_until_the_ground_is_reached_then_runs_as_c_below(runs):
+    r, low = runs["selfadjust"], runs["low"]
+    c_hat, n_adj = r["pd.c_hat"], r["pd.adjustments"]
+    steps = np.flatnonzero(np.diff(n_adj) > 0) + 1
+    t_adj = r.time[steps]
+    # one adjustment per t_hat_inf = 1.5 s spent in phase 1 without reaching the ground
+    np.testing.assert_allclose(t_adj, [TAU0 + P + 1.5, TAU0 + 2 * P + 1.5], atol=1e-9)
+    np.testing.assert_allclose(c_hat[steps], [0.02, -0.01], atol=1e-12)
+    for t in t_adj:      # each time, the ground had not been reached in that cycle yet
+        k = int((t - TAU0) // P)
+        assert len(_events(r, "impact", TAU0 + k * P, t)) == 0
+    # the last cycle is the c < 0 case: same accumulation and take-off as arm_constraint_low's
+    k = 3
+    a, b = (_events(x, "impact", TAU0 + k * P, TAU0 + (k + 1) * P) for x in (r, low))
+    assert abs(len(a) - len(b)) <= 2 and abs(a[0] - b[0]) < 5e-3
+    ca, cb = (_events(x, "contact closed", TAU0 + k * P, TAU0 + (k + 1) * P)[0] for x in (r, low))
+    assert abs(ca - cb) < 0.3
+    np.testing.assert_allclose(_ground_force(r, k), LAMBDA_D - GAMMA1 * -0.01 / (1 + K_F), atol=5e-3)
