@@ -151,7 +151,7 @@ class ArmSupervisor(ArmPDPlus):
         else:
             t_start, y_from, y_to = self.descent
             s = min(max((t - t_start) / self.Delta, 0.0), 1.0)
-            inside = 0.0 < s < 1.0
+            inside = s < 1.0      # from its first instant: at s = 0 it accelerates at 6 span / Delta^2
             span = y_to - y_from
             y = (y_from + span * (3 * s * s - 2 * s ** 3), span * (6 * s - 6 * s * s) / self.Delta if inside else 0.0,
                  span * (6 - 12 * s) / self.Delta ** 2 if inside else 0.0)

@@ -34,9 +34,9 @@ LCP by its closed form P = max(0, -(U_free + e_n U_k)/(W^T M^-1 W)). The torque 
 over [t_k, t_{k+1}] like the master's sample-and-hold.
 
 The loop around the block, as the master (cosim/master.py) runs it on its grid t_k = k h:
-at t_k the block's output is evaluated with u = (theta, omega at t_k, lambda = P_k/h, the mean
-contact force over the previous step [t_{k-1}, t_k]; the production block gets the FMU's force at
-t_{k-1} under the torque of that step: the same to O(h)); the events found in the step
+at t_k the block's output is evaluated with u = theta, omega at t_k and lambda = P_k/h, the mean
+contact force over the previous step [t_{k-1}, t_k] (the production block gets the FMU's force
+at t_{k-1} under the torque of that step: the same to O(h)); the events found in the step
 [t_k, t_{k+1}] are given to block.event at t_{k+1} with the state at t_{k+1}, before the output
 there (but a detachment, see below). The events:
   - "impact": a step with P > 0 after a step with P = 0, the contact not closed;
@@ -49,9 +49,10 @@ there (but a detachment, see below). The events:
     hundredth of a step: no time-stepping resolves it, so the contact is closed from there. The
     bound also makes the first sampled force P/h after the switch a force, not a percussion: the
     velocity jump's share of it is (1 + e_n) |U_k| / (h D) <= (1 + e_n) CLOSE_ACCEL / (e_n D)
-    ~ 0.09 N (|U_k| = |U_{k+1}| / e_n), and
-    it keeps U_k small against h a_n, so that an impulse-free step afterwards means the law
-    pulls (a detachment), not Newton's law letting a rebound of U_k go (U_{k+1} >= -e_n U_k).
+    ~ 0.09 N (|U_k| = |U_{k+1}| / e_n), and it keeps U_k small against h a_n, so that an
+    impulse-free step afterwards means the law pulls (a detachment), not Newton's law letting a
+    rebound of U_k go (U_{k+1} >= -e_n U_k). Closing at the first step of the run instead fed the
+    law a percussion of ~4 N as a force and the contact opened again a step later.
     The switch comes a number of steps after the run starts that does not depend on h,
     log(|U_start| / CLOSE_ACCEL h) / log(1/e_n) with |U_start| <= 2 e_n a_n h (a rebound of at
     most two steps of free fall): at most 16 steps, so O(h) late, as the merged tail is;

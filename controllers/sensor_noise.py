@@ -1,0 +1,37 @@
+"""Measurement noise between a plant's sensors and a controller: each measured channel is the
+true value plus a zero-mean Gaussian sample, drawn anew for every communication interval (a
+sensor sampled with the controller) from a generator with a fixed seed, so a run is reproducible
+and a rollback replays the same samples (the generator's state is part of the block's state).
+The channels here are the two-link arm's: joint angles and rates, and the contact force.
+"""
+import numpy as np
+
+from cosim.block import Block
+
+CHANNELS = ("theta1", "theta2", "omega1", "omega2", "lambda")
+
+
+class SensorNoise(Block):
+    inputs = {name: 0.0 for name in CHANNELS}
+    outputs = tuple(f"{name}_measured" for name in CHANNELS)
+    parameters = {"sigma_theta": 1e-4, "sigma_omega": 1e-3, "sigma_lambda": 0.05, "seed": 1.0}
+    units = {"theta1": "rad", "theta2": "rad", "omega1": "rad/s", "omega2": "rad/s", "lambda": "N",
+             "theta1_measured": "rad", "theta2_measured": "rad", "omega1_measured": "rad/s",
+             "omega2_measured": "rad/s", "lambda_measured": "N", "sigma_theta": "rad", "sigma_omega": "rad/s",
+             "sigma_lambda": "N", "seed": "1"}
+    feedthrough = CHANNELS[:4]      # the force is sampled: it depends on the torque the measurements set
+
+    def start(self, t):
+        sig = np.array([self.sigma_theta, self.sigma_theta, self.sigma_omega, self.sigma_omega, self.sigma_lambda])
+        if np.any(sig < 0) or self.seed != int(self.seed) or self.seed < 0:
+            raise ValueError(f"SensorNoise: sigma_theta = {self.sigma_theta}, sigma_omega = {self.sigma_omega}, "
+                             f"sigma_lambda = {self.sigma_lambda} must be >= 0 and seed = {self.seed} a whole number >= 0")
+        self.sigma = sig
+        self.rng = np.random.default_rng(int(self.seed))
+        self.noise = self.sigma * self.rng.standard_normal(len(CHANNELS))
+
+    def advance(self, t, h, u):
+        self.noise = self.sigma * self.rng.standard_normal(len(CHANNELS))
+
+    def output(self, t, u):
+        return {f"{name}_measured": u[name] + n for name, n in zip(CHANNELS, self.noise)}
