@@ -1,0 +1,54 @@
+"""scenarios/arm_noise.toml: the cyclic task with measurement noise on the controller's inputs
+(controllers/sensor_noise.py). Two paths: with every sigma = 0 the run is bit-identical to
+arm_cyclic_pdplus.toml (the noise block is transparent, the lambda channel keeps its sampling).
+A closed form: on the ground the force error follows e_k = -K_f (e_(k-1) + n_(k-1)) - r_k with
+the measured force lambda + n, n ~ N(0, sigma_lambda^2) white, so e is AR(1) with
+std(e) = K_f sigma_lambda / sqrt(1 - K_f^2) (r, ~1e-4 N here, is negligible against it)."""
+import math
+
+import numpy as np
+import pytest
+
+from cosim.build import ROOT
+from cosim.scenario import Scenario
+
+K_F, SIGMA_LAMBDA, LAMBDA_D, P, TAU0, T_TAKEOFF = 0.5, 0.05, 5.0, 10.0, 4.8, 9.75
+
+
+def _run(name, stop=None, **noise):
+    sc = Scenario(ROOT / "scenarios" / name, overrides={"noise": noise} if noise else None)
+    if stop is not None:
+        sc.stop = stop
+    return sc, sc.run()
+
+
+def test_without_noise_the_run_is_the_noiseless_scenario_bit_for_bit(fmus):
+    _, a = _run("arm_noise.toml", stop=12.0, sigma_theta=0.0, sigma_omega=0.0, sigma_lambda=0.0)
+    _, b = _run("arm_cyclic_pdplus.toml", stop=12.0)
+    assert np.array_equal(a.time, b.time) and a.events == b.events
+    for s in ("arm.y", "arm.x", "arm.lambda", "pd.V", "pd.phase"):
+        assert np.array_equal(a[s], b[s]), s
+
+
+def test_the_seed_fixes_the_noise(fmus):
+    _, a = _run("arm_noise.toml", stop=1.0)
+    _, b = _run("arm_noise.toml", stop=1.0)
+    _, c = _run("arm_noise.toml", stop=1.0, seed=2.0)
+    assert np.array_equal(a["arm.x"], b["arm.x"]) and not np.array_equal(a["arm.x"], c["arm.x"])
+
+
+def test_with_noise_every_cycle_still_closes_and_the_force_error_is_the_AR1_of_the_noise(fmus):
+    sc, r = _run("arm_noise.toml")
+    checks = sc.evaluate(r)
+    assert all(c.passed for c in checks), [str(c) for c in checks]
+    want = K_F * SIGMA_LAMBDA / math.sqrt(1 - K_F ** 2)
+    for k in range(4):
+        (t_inf,) = [t for t, c, kk in r.events if c == "arm" and kk == "contact closed" and TAU0 + k * P <= t < TAU0 + (k + 1) * P]
+        on = (r.side == 0) & (r.time > t_inf + 0.02) & (r.time < T_TAKEOFF + k * P)
+        e = r["arm.lambda"][on] - LAMBDA_D
+        assert on.sum() > 3000
+        assert abs(e.std() / want - 1) < 0.06, (k, e.std(), want)
+        assert abs(e.mean()) < 4 * want / math.sqrt(on.sum())
+        V = r["pd.V_tau0"][np.searchsorted(r.time, TAU0 + k * P + 0.1)]
+        if k:   # the noise sets V's floor now: far above the hold's 2.6e-8 J, still small
+            assert 1e-7 < V < 1e-4
