@@ -23,7 +23,7 @@ from .scenario import Scenario, ScenarioError
 from .spec import SpecError
 
 SCENARIO_DIR = ROOT / "scenarios"
-FLAGSHIP = ["billiard_pentagon.toml", "juggler1d_deadbeat.toml", "backlash_steer.toml", "arm_transition_pdplus.toml"]
+FLAGSHIP = ["billiard_pentagon.toml", "juggler1d_deadbeat.toml", "backlash_steer.toml", "arm_cyclic_pdplus.toml"]
 
 
 class Progress:

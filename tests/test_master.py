@@ -301,3 +301,25 @@ def test_cli_demo_writes_plots_csv_and_a_summary(tmp_path, fmus):
     assert summary.count("PASS") >= 10 and "FAIL" not in summary
     for f in ("BouncingBall.png", "CircleBilliard.csv", "billiard_pentagon_xy.png", "billiard_pentagon.csv"):
         assert (tmp_path / f).stat().st_size > 1000, f
+
+
+def test_a_scenario_extends_its_base_and_bad_bases_are_named(tmp_path, fmus):
+    """`base = "other.toml"`: the file's tables replace the base's (components whole, others by
+    key), the base's variants are not inherited; a missing base and a cycle are named."""
+    from cosim.scenario import Scenario
+    (tmp_path / "a.toml").write_text(BALL_AND_RAMP + '\n[variants.v]\n[variants.v.time]\nstop = 1.0\n')
+    (tmp_path / "b.toml").write_text('base = "a.toml"\n[time]\nstop = 0.5\n[components.ramp]\n'
+                                     'block = "tests/blocks.py:Ramp"\nparameters = { b = 7.0 }\n')
+    a, b = Scenario(tmp_path / "a.toml"), Scenario(tmp_path / "b.toml")
+    assert (a.stop, b.stop) == (2.0, 0.5) and a.step == b.step and b.variants == []
+    assert b.data["components"]["ramp"]["parameters"] == {"b": 7.0} and b.info == a.info
+    (tmp_path / "c.toml").write_text('base = "nope.toml"\n')
+    with pytest.raises(ScenarioError, match=r"c\.toml: base = 'nope\.toml': no such scenario file"):
+        Scenario(tmp_path / "c.toml")
+    (tmp_path / "d.toml").write_text('base = "e.toml"\n')
+    (tmp_path / "e.toml").write_text('base = "d.toml"\n')
+    with pytest.raises(ScenarioError, match=r"base = 'd\.toml' makes a cycle"):
+        Scenario(tmp_path / "d.toml")
+    (tmp_path / "f.toml").write_text('base = 5\n')
+    with pytest.raises(ScenarioError, match=r"f\.toml: 'base' = 5 must be the file name of another scenario"):
+        Scenario(tmp_path / "f.toml")
