@@ -82,3 +82,27 @@ def test_self_adjustment_lowers_the_estimate_by_eps_until_the_ground_is_reached_
     ca, cb = (_events(x, "contact closed", TAU0 + k * P, TAU0 + (k + 1) * P)[0] for x in (r, low))
     assert abs(ca - cb) < 0.3
     np.testing.assert_allclose(_ground_force(r, k), LAMBDA_D - GAMMA1 * -0.01 / (1 + K_F), atol=5e-3)
+
+
+def test_ground_too_low_takes_off_with_a_negative_lambda_d_and_lifts_per_31(runs):
+    """Fig. 7: with c < 0 the force on the ground exceeds lambda_d by gamma1 |c| / (1 + K_f), so b of
+    Claim 4 turns positive only once lambda_d(t) = -gamma1 |c| / (1 + K_f) < 0: the take-off is at
+    the first sample past t_takeoff + (lambda_d + gamma1 |c| / (1 + K_f)) / ramp. Condition (31)
+    then asks for q_1d'' >= -[M^-1]_11 (1 + K_f) lambda_d(t_d-) > 0, plus the margin 0.2 m/s^2."""
+    from cosim.scenario import load_module
+    r, c, ramp, h = runs["low"], -0.01, 20.0, 1e-3
+    law = load_module(ROOT / "controllers" / "arm_pdplus.py").ArmPDPlus()
+    for k in range(4):
+        (t_d,) = _events(r, "detachment", TAU0 + k * P, TAU0 + (k + 1) * P)
+        lam_end = -GAMMA1 * abs(c) / (1 + K_F)
+        want = T_TAKEOFF + k * P + (LAMBDA_D - lam_end) / ramp
+        assert want <= t_d + 1e-9 <= want + h + 1e-9
+        i = np.flatnonzero(r.time == t_d)[0]
+        u = {n: r[f"arm.{n}"][i] for n in ("theta1", "theta2", "omega1", "omega2")}
+        Minv11 = np.linalg.inv(law.task(u)[2])[0, 0]
+        lam_d = LAMBDA_D - ramp * (t_d - T_TAKEOFF - k * P)
+        a = -Minv11 * (1 + K_F) * lam_d + 0.2
+        assert lam_d < 0 and a > 0.2
+        early = (r.time > t_d) & (r.time < t_d + 0.03) & (r.side == 0)
+        tau = r.time[early] - t_d
+        assert np.all(r["arm.y"][early] > 0.45 * a * tau ** 2)      # 1/2 a tau^2, less the lag of tracking
