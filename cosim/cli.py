@@ -137,6 +137,9 @@ def run_scenario(path, variant=None, sets=None, locate=None, out_dir=None, csv=N
         written.append(write_events(result, Path(csv).with_suffix(".events.csv")))
     if out_dir is not None:
         for spec in sc.plots:
+            if variant:     # a variant's plots do not overwrite the base run's
+                stem, dot, ext = spec["file"].rpartition(".")
+                spec = {**spec, "file": f"{stem}_{variant}.{ext}" if dot else f"{spec['file']}_{variant}"}
             written.append(plot_spec(result, spec, out_dir))
     if not quiet:
         title = sc.info.get("title", "")

@@ -301,6 +301,9 @@ def test_cli_demo_writes_plots_csv_and_a_summary(tmp_path, fmus):
     assert summary.count("PASS") >= 10 and "FAIL" not in summary
     for f in ("BouncingBall.png", "CircleBilliard.csv", "billiard_pentagon_xy.png", "billiard_pentagon.csv"):
         assert (tmp_path / f).stat().st_size > 1000, f
+    # a variant's plots are its own files: the base run's plot is not overwritten by the last variant
+    base, variant = (tmp_path / "arm_cyclic_q1.png").read_bytes(), (tmp_path / "arm_cyclic_q1_eq19_as_printed.png").read_bytes()
+    assert len(base) > 1000 and len(variant) > 1000 and base != variant
 
 
 def test_a_scenario_extends_its_base_and_bad_bases_are_named(tmp_path, fmus):
