@@ -56,7 +56,7 @@ def plot(result: Result, path: str | Path, signals: list[str], title: str = "") 
 def plot_spec(result: Result, spec: dict, out_dir: str | Path) -> Path:
     """A scenario's ``[[plots]]`` entry: ``x = "time"`` and a list ``y`` of signals, or ``x`` and
     ``y`` lists of equal length for curves in a plane (the xy-plane of a billiard, say), with
-    ``styles``, ``labels``, ``title``, ``equal`` axes and a ``circle`` of given radius. With
+    ``styles``, ``labels``, ``title``, ``equal`` axes, ``logy`` and a ``circle`` of given radius. With
     ``impact_map = "component"``, each signal's post-impact value at impact k+1 against impact k
     (the impact Poincare map, with its diagonal, where its fixed points lie)."""
     import matplotlib
@@ -80,6 +80,8 @@ def plot_spec(result: Result, spec: dict, out_dir: str | Path) -> Path:
     ax.set_ylabel(spec.get("ylabel", ", ".join(dict.fromkeys(ys)) if len(ys) <= 2 else ""))
     if spec.get("equal"):
         ax.set_aspect("equal")
+    if spec.get("logy"):
+        ax.set_yscale("log")
     if spec.get("circle"):
         a = np.linspace(0, 2 * np.pi, 400)
         ax.plot(spec["circle"] * np.cos(a), spec["circle"] * np.sin(a), color="0.6", lw=0.8)

@@ -15,7 +15,7 @@ figure). Layout::
     [components.NAME]   fmu = "ModelName" | block = "path/file.py:Class", parameters = {...}
     connections = ["plant.x -> controller.x", ...]
     [record]        signals = ["component.variable", ...]
-    [[plots]]       file, title, x ("time" or a signal), y = [signals], styles, labels
+    [[plots]]       file, title, x ("time" or a signal), y = [signals], styles, labels, logy
     [[checks]]      name, kind (bound | impact_times | at_impacts | events | conservation | reference), ...
     [variants.NAME] tables that replace or extend the above: `cosim run --variant NAME`
     base = "other.toml"   (first line) this file's tables replace or extend those of other.toml
@@ -49,7 +49,7 @@ EVENT_KEYS = {"locate", "time_events", "coincidence", "min_interval", "indicator
 STR, NUM, INT, BOOL = (str,), (int, float), (int,), (bool,)
 LIST_STR, LIST_NUM = "list of strings", "list of numbers"
 PLOT_SCHEMA = {"file": STR, "title": STR, "x": (str, list), "y": LIST_STR, "styles": LIST_STR, "labels": LIST_STR,
-               "xlabel": STR, "ylabel": STR, "equal": BOOL, "circle": NUM, "impact_map": STR}
+               "xlabel": STR, "ylabel": STR, "equal": BOOL, "logy": BOOL, "circle": NUM, "impact_map": STR}
 WINDOW = {"after": NUM, "before": NUM}
 CHECK_SCHEMA = {   # kind -> (keys and types, required keys, at least one of)
     "bound": ({"signal": STR, "min": NUM, "max": NUM, "abs": BOOL, "between_events": BOOL, **WINDOW},
