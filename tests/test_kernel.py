@@ -149,8 +149,7 @@ def test_accumulation_under_a_tiny_pull_closes_at_the_closed_form_time(open_fmu,
     """A pull as small as a controller's virtual force near convergence (the arm's transition
     phase: ~1e-5 N): the impacts end at t_inf, where the contact closes once, without chattering
     between closed, detached and struck, and then presses with lambda = a / D. One communication
-    interval: the only communication points are the located events (a grid point within gap_tol
-    of an impact strikes it early, by up to gap_tol / |w|: a known defect of settle(), see the notes)."""
+    interval: the only communication points are the located events (a grid: the test below)."""
     fmu, t_inf, lam = tiny_pull_probe(open_fmu, seed, a, h0)
     r = simulate_plant(fmu, 1.5 * t_inf, 1.5 * t_inf)
     kinds = [kind for _, kind in r.events]
@@ -160,3 +159,19 @@ def test_accumulation_under_a_tiny_pull_closes_at_the_closed_form_time(open_fmu,
     assert r["gap_c1"].min() >= -1e-12 * h0 and np.all(r["lambda_c1"] >= 0.0)
     assert r["closed_c1"][-1] == 1
     np.testing.assert_allclose(fmu.get("lambda_c1"), lam, rtol=1e-9)
+
+
+def test_a_grid_point_inside_gap_tol_does_not_strike_early(open_fmu):
+    """The same accumulation on a grid of 200 points, two of which (119 and 143) fall within gap_tol
+    (1e-11 m) of the 3rd and 4th impacts while the contact approaches at ~5e-8 m/s: it is struck
+    where its gap reaches zero, 1e-4 and 2e-4 s after those points, not at them."""
+    a, h0, e = 1e-5, 1e-9, 0.7
+    fmu, t_inf, _ = tiny_pull_probe(open_fmu, 0, a, h0, e)
+    r = simulate_plant(fmu, 1.5 * t_inf, t_inf / 200)
+    closed = [t for t, kind in r.events if kind == "contact closed"]
+    assert len(closed) == 1 and abs(closed[0] - t_inf) < 1e-9 * t_inf
+    impacts = np.array([t for t, kind in r.events if kind == "impact"])
+    assert len(impacts) >= 4
+    t1, v1 = np.sqrt(2 * h0 / a), np.sqrt(2 * a * h0)
+    expected = t1 + np.concatenate([[0.0], np.cumsum(2 * v1 * e ** np.arange(1, len(impacts)) / a)])
+    np.testing.assert_allclose(impacts, expected, rtol=1e-9)

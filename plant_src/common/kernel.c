@@ -22,6 +22,7 @@
  * Once the next bounce would rise less than `zeno_gap`, the series is summed instead of
  * simulated: the contact is held from then on and reported closed at the accumulation time.
  * This is exact when a is constant over the tail (the bouncing ball) and O(tail^2) otherwise. */
+#include <float.h>
 #include <math.h>
 #include <string.h>
 #include "plant.h"
@@ -49,6 +50,15 @@ static double rtol(const FmuState *s) { return PAR(R_RTOL); }
 static double atol_(const FmuState *s) { return PAR(R_ATOL); }
 static double gap_tol(const FmuState *s) { return PAR(R_GAP_TOL); }
 static double restitution(const FmuState *s, int j) { return PAR(IDX_E[j]); }
+
+/* Whether an open contact approaching at w < -VEL_TOL with a gap within gap_tol is struck at t:
+ * only if its gap is zero to rounding (of q, or of t: a root located on another step's dense
+ * output lands within ~2e-15 (1 + |t|) s). At a slow approach gap_tol / |w| is a long flight. */
+static int due_now(const Eval *ev, int j, const double *q, double t, double w) {
+    double moved = 0.0;  /* what one rounding of q moves the gap by */
+    for (int k = 0; k < NQ; k++) moved += fabs(ev->W[j * NQ + k] * q[k]);
+    return ev->f[j] <= 4.0 * DBL_EPSILON * moved - w * 1e-14 * (1.0 + fabs(t));
+}
 
 static double dot(int n, const double *a, const double *b) {
     double s = 0.0;
@@ -340,8 +350,9 @@ static int impact(FmuState *s, double t, Message *err) {
 }
 
 /* Settles the state at time t: due impacts, closed contacts that pull, touching contacts that
- * press, and accumulation points reached. */
-static int settle(FmuState *s, double t, Message *err) {
+ * press, and accumulation points reached. `located` is the open contact whose gap the step found
+ * crossing zero at t (-1 if none): it is struck whatever rounding left of its gap. */
+static int settle(FmuState *s, double t, int located, Message *err) {
     MechState *m = &s->model;
     for (int j = 0; j < NC; j++) {
         if (m->t_close[j] <= t + 1e-15 * (1.0 + fabs(t))) {
@@ -358,7 +369,7 @@ static int settle(FmuState *s, double t, Message *err) {
         if (m->closed[j]) {
             need_lcp |= ev.lambda[j] <= 0.0;  /* -0.0 too: Brent can land exactly on the root */
         } else if (ev.f[j] <= gap_tol(s)) {
-            need_impact |= w < -VEL_TOL;
+            need_impact |= w < -VEL_TOL && (j == located || due_now(&ev, j, m->q, t, w));
             need_lcp |= fabs(w) <= VEL_TOL && dot(NQ, &ev.W[j * NQ], ev.a) + ev.Wdv[j] < 0.0;
         }
     }
@@ -369,7 +380,8 @@ static int settle(FmuState *s, double t, Message *err) {
 
 /* Event functions on the dense output. An open contact that starts the step touching (just
  * struck or detached) is watched through the divided difference (f(t) - f(t0)) / (t - t0), which
- * starts at its normal velocity, so that the zero it starts on is not taken for a crossing. */
+ * starts at its normal velocity, so that the zero it starts on is not taken for a crossing. One
+ * approaching with a gap still positive is watched by its gap: its root lies inside the step. */
 typedef struct {
     int kind;    /* 0 gap, 1 multiplier */
     int j;
@@ -448,20 +460,22 @@ static double bracket_zero(const FmuState *s, const Step *st, const Monitor *mo,
     return ga > 0.0 ? locate(s, st, mo, ta, ga, tk, gk) : ta;
 }
 
-/* Earliest event inside an accepted step, or a time > t1 if none. The event functions are
- * sampled at SAMPLES points; between two samples where a gap stays positive but its normal
- * velocity turns from approaching to leaving, its minimum is found and tested as well. */
-static double find_event(const FmuState *s, const Step *st) {
+/* Earliest event inside an accepted step, or a time > t1 if none; *gap_j is the open contact
+ * whose raw gap gave it, else -1. The event functions are sampled at SAMPLES points;
+ * between two samples where a gap stays positive but its normal velocity turns from approaching
+ * to leaving, its minimum is found and tested as well. */
+static double find_event(const FmuState *s, const Step *st, int *gap_j) {
     const MechState *m = &s->model;
     double t_first = INFINITY, raw;
+    *gap_j = -1;
     Eval ev0;
     evaluate(s, st->t0, st->y0, st->y0 + NQ, m->closed, &ev0);
     for (int j = 0; j < NC; j++) {
         Monitor mo = {m->closed[j] ? 1 : 0, j, 0, 0.0, ev0.f[j]};
         double threshold, wa = 0.0;
         if (mo.kind == 0) {
-            mo.divided = ev0.f[j] <= gap_tol(s);
             mo.v0 = dot(NQ, &ev0.W[j * NQ], st->y0 + NQ);
+            mo.divided = ev0.f[j] <= gap_tol(s) && !(ev0.f[j] > 0.0 && mo.v0 < -VEL_TOL);
             wa = mo.v0;
             threshold = -1e-3 * gap_tol(s);
         } else {
@@ -473,7 +487,8 @@ static double find_event(const FmuState *s, const Step *st) {
             if (tk >= t_first) break;
             double gk = monitor_value(s, st, &mo, tk, &raw);
             if (gk < 0.0 && raw < threshold) {
-                t_first = fmin(t_first, bracket_zero(s, st, &mo, ta, ga, tk, gk));
+                double tz = bracket_zero(s, st, &mo, ta, ga, tk, gk);
+                if (tz < t_first) { t_first = tz; *gap_j = mo.kind == 0 && !mo.divided ? j : -1; }
                 break;
             }
             if (mo.kind == 0) {
@@ -486,7 +501,8 @@ static double find_event(const FmuState *s, const Step *st) {
                     }
                     double gmin = monitor_value(s, st, &mo, hi, &raw);
                     if (gmin < 0.0 && raw < threshold) {
-                        t_first = fmin(t_first, bracket_zero(s, st, &mo, ta, ga, hi, gmin));
+                        double tz = bracket_zero(s, st, &mo, ta, ga, hi, gmin);
+                        if (tz < t_first) { t_first = tz; *gap_j = mo.divided ? -1 : j; }
                         break;
                     }
                 }
@@ -538,7 +554,7 @@ int model_do_step(FmuState *s, double t_end, Message *err) {
     m->step_events = 0;
     m->step_has_inner = 0;
     m->t_step_start = t;
-    if (!settle(s, t, err)) return 0;
+    if (!settle(s, t, -1, err)) return 0;
     while (t < t_end) {
         double t_stop = t_end;
         for (int j = 0; j < NC; j++)
@@ -571,7 +587,8 @@ int model_do_step(FmuState *s, double t_end, Message *err) {
             continue;
         }
         if (!clipped || h * fac < m->h_try) m->h_try = h * fac;
-        double te = find_event(s, &st);
+        int gap_j;
+        double te = find_event(s, &st, &gap_j);
         if (te <= st.t0 + st.h) {
             dense(&st, te, y);
             t = te;
@@ -584,7 +601,7 @@ int model_do_step(FmuState *s, double t_end, Message *err) {
         s->time = t;
         if (!project(s, t)) { message_set(err, "the closed contacts became dependent at t = %.17g s", t); return 0; }
         if (te <= st.t0 + st.h || t == t_stop) {
-            if (!check_loop(s, t, err) || !settle(s, t, err)) return 0;
+            if (!check_loop(s, t, err) || !settle(s, t, te <= st.t0 + st.h ? gap_j : -1, err)) return 0;
         }
     }
     s->time = t_end;
