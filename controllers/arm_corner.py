@@ -24,9 +24,10 @@ import math
 import numpy as np
 
 from arm_pdplus import ArmPDPlus
+from arm_supervisor import PhaseLog, a5
 
 
-class ArmCorner(ArmPDPlus):
+class ArmCorner(PhaseLog, ArmPDPlus):
     inputs = {**ArmPDPlus.inputs, "gap_wall": 1.0}
     GAP_TOL = 1e-9        # a closed contact's gap, after the kernel's projection (1e-11 m)
     outputs = ArmPDPlus.outputs + ("phase", "V_tau0", "depth", "target_y", "target_x")
@@ -53,20 +54,12 @@ class ArmCorner(ArmPDPlus):
             d = (self.A, zero, zero)
             return d, d
         if self.phase == 1:
-            s = min(max((t - self.tau0) / self.Delta, 0.0), 1.0)
-            span = self.T - self.A
-            inside = s < 1.0
-            d = (self.A + span * (3 * s * s - 2 * s ** 3), span * (6 * s - 6 * s * s) / self.Delta if inside else zero,
-                 span * (6 - 12 * s) / self.Delta ** 2 if inside else zero)
+            d = a5(self.A, self.T - self.A, self.Delta, t - self.tau0)
             return d, d
         return (self.C, zero, zero), (self.T, zero, zero)
 
     def next_event(self, t):
         return self.tau0 if self.phase == 0 and self.tau0 > t else math.inf
-
-    def _switch(self, phase, t):
-        self.phase = phase
-        self.log.append((phase, t))
 
     def event(self, t, events, u):
         kinds = {kind for _, kind in events}

@@ -24,11 +24,12 @@ Phases (output `phase`) and what switches them:
     q_d* = (-d_k, q_2d*) for the law, q_2d* frozen where it was at t_0: a virtual potential force
     that presses on the ground; the impacts accumulate and the plant reports their end t_inf
     ("contact closed");
-  3 constrained from t_f = t_inf (U_c is switched only once the contact is closed, Remark 4):
+  3 constrained from t_f = t_inf (U_c is switched only once the contact is closed, Remark 4; a
+    landing so gentle that the contact closes without an impact goes there from phase 1):
     U_c with q_d = q_d* = (0, q_2d(t)), where q_2d leaves q_2d* for x_d(t) by the blend B below
     over `rejoin` seconds (no jump back to the circle, which would pull the end effector off the
     ground), and the desired force lambda_d; from the time event t_takeoff^k = t_takeoff + k P
-    (or from t_f if the contact closed later), lambda_d(t) decreases at `ramp` N/s, past zero if need be (Fig. 7), until the plant's contact
+    (or from t_inf if the contact closed later), lambda_d(t) decreases at `ramp` N/s, past zero if need be (Fig. 7), until the plant's contact
     LCP lets go ("detachment"): by Claim 4 (eqs. 25-26) that is when
     b = D M^-1 [-F + U_nc - D^T (1 + K_f) lambda_d] turns positive (output `b`, from the block's
     own model);
@@ -44,7 +45,7 @@ effector has reached the ground (phase 1 is over); if not, c_hat is lowered by e
 Delta (the self-adjustment of Fig. 14; output `adjustments`).
 The blend B from a trajectory g to c is (1 - h) g + h c with h(s) = 10 s^3 - 15 s^4 + 6 s^5,
 s = (t - t_s)/rejoin: it starts with the value, slope and curvature of g and ends with those of c.
-The times of each switch are kept in `log` [(phase, t)] and V(tau_0^k) in `V_cycles`.
+The times of each switch are kept in `log` [(phase, t)].
 """
 import math
 
@@ -53,13 +54,26 @@ import numpy as np
 from arm_pdplus import ArmPDPlus
 
 
-def smoothstep5(s, T):
-    """h, h', h'' (in t, s = (t - t_s)/T) of the quintic 10 s^3 - 15 s^4 + 6 s^5 on [0, 1]."""
+def smoothstep5(tau, T):
+    """h, h', h'' at tau of 10 s^3 - 15 s^4 + 6 s^5, s = tau/T: the quintic from rest at 0 to rest at 1."""
+    return quintic((0.0, 0.0, 0.0), (1.0, 0.0, 0.0), T, tau)
+
+
+def a5(start, span, T, tau):
+    """(A.5) from `start` by `span`: start + span (3 s^2 - 2 s^3), s = tau/T in [0, 1], held after;
+    from its first instant it accelerates at 6 span / T^2."""
+    s = min(max(tau / T, 0.0), 1.0)
     if s >= 1.0:
-        return 1.0, 0.0, 0.0
-    s = max(s, 0.0)
-    return (s ** 3 * (10 - 15 * s + 6 * s * s), 30 * s * s * (1 - s) ** 2 / T,
-            60 * s * (1 - s) * (1 - 2 * s) / T ** 2)
+        return start + span, 0.0 * span, 0.0 * span
+    return start + span * (3 * s * s - 2 * s ** 3), span * (6 * s - 6 * s * s) / T, span * (6 - 12 * s) / T ** 2
+
+
+class PhaseLog:
+    """A supervisor's phase and the log of its switches [(phase, t)]."""
+
+    def _switch(self, phase, t):
+        self.phase = phase
+        self.log.append((phase, t))
 
 
 def quintic(a, b, T, tau):
@@ -82,7 +96,7 @@ def blend(h, g, c):
             (1 - h0) * g2 + h0 * c2 + 2 * h1 * (c1 - g1) + h2 * (c0 - g0))
 
 
-class ArmSupervisor(ArmPDPlus):
+class ArmSupervisor(PhaseLog, ArmPDPlus):
     outputs = ArmPDPlus.outputs + ("phase", "cycle", "V_tau0", "depth", "t_first_impact", "t_inf", "y_star",
                                    "lambda_d_now", "b", "t_d", "c_hat", "adjustments")
     parameters = {**ArmPDPlus.parameters, "tau0": 4.0, "delta": 0.4, "Delta": 1.0, "alpha": 100.0,
@@ -95,9 +109,9 @@ class ArmSupervisor(ArmPDPlus):
 
     def start(self, t):
         if not (self.delta > 0 and self.Delta > 0 and self.rejoin > 0 and self.alpha >= 0
-                and self.lift_accel > 0 and 0 < self.depth_power <= 1 and self.t_hat_inf >= self.delta and self.eps_adjust >= 0):
+                and self.lift_accel > 0 and 0 < self.depth_power <= 1 and self.t_hat_inf >= self.delta + self.Delta and self.eps_adjust >= 0):
             raise ValueError(f"ArmSupervisor: delta = {self.delta}, Delta = {self.Delta}, rejoin = {self.rejoin} and "
-                             f"lift_accel = {self.lift_accel} must be > 0, t_hat_inf = {self.t_hat_inf} >= delta, "
+                             f"lift_accel = {self.lift_accel} must be > 0, t_hat_inf = {self.t_hat_inf} >= delta + Delta, "
                              f"alpha = {self.alpha} and eps_adjust = {self.eps_adjust} >= 0, "
                              f"depth_power = {self.depth_power} in (0, 1]")
         if self.start_phase not in (0.0, 3.0):
@@ -105,10 +119,10 @@ class ArmSupervisor(ArmPDPlus):
         self.constrained = 1.0 if self.start_phase == 3.0 else 0.0
         super().start(t)
         self.phase, self.log = int(self.start_phase), [(int(self.start_phase), t)]
-        self.k, self.V_cycles = 0, []
+        self.k = 0
         self.V0 = self.x_stop = self.x_star = self.depth = math.nan
         self.stop_from = None
-        self.t0 = self.t_inf = self.t_f = self.t_d = math.nan
+        self.t0 = self.t_inf = self.t_d = math.nan
         self.a_lift = self.y_lift = math.nan
         self.descent, self.adjustments, self.adjusted_k = None, 0, 0
 
@@ -123,24 +137,20 @@ class ArmSupervisor(ArmPDPlus):
         return self.tau0 + self.k * self.P
 
     def ramp_start(self):
-        """t_takeoff^k, or t_f if the contact closed after it: the constrained phase starts from
+        """t_takeoff^k, or t_inf if the contact closed after it: the constrained phase starts from
         lambda_d whenever it starts (a late t_inf does not inherit a lowered force)."""
         planned = self.t_takeoff + self.k * self.P
-        return max(planned, self.t_f) if not math.isnan(self.t_f) else planned
+        return max(planned, self.t_inf) if not math.isnan(self.t_inf) else planned
 
     def desired_force(self, t):
         return self.lambda_d - self.ramp * max(0.0, t - self.ramp_start())
 
-    def _switch(self, phase, t):
-        self.phase = phase
-        self.log.append((phase, t))
-
     def _on_ground_x(self, t):
-        """q_2d(t) of the constrained phase and after: q_2d* blended into x_d(t) from t_f."""
+        """q_2d(t) of the constrained phase and after: q_2d* blended into x_d(t) from t_inf."""
         c = tuple(v[1] for v in self.circle(t))
-        if math.isnan(self.t_f):
+        if math.isnan(self.t_inf):
             return c
-        return blend(smoothstep5((t - self.t_f) / self.rejoin, self.rejoin), (self.x_star, 0.0, 0.0), c)
+        return blend(smoothstep5(t - self.t_inf, self.rejoin), (self.x_star, 0.0, 0.0), c)
 
     def transition_path(self, t):
         """q_d* = (q_1d*, q_2d*) on [tau_0, t_0) with its derivatives: the stop, then (A.5)."""
@@ -150,11 +160,7 @@ class ArmSupervisor(ArmPDPlus):
             x = quintic(self.stop_from[1], (self.x_stop, 0.0, 0.0), self.delta, t - self.tau0_k())
         else:
             t_start, y_from, y_to = self.descent
-            s = min(max((t - t_start) / self.Delta, 0.0), 1.0)
-            inside = s < 1.0      # from its first instant: at s = 0 it accelerates at 6 span / Delta^2
-            span = y_to - y_from
-            y = (y_from + span * (3 * s * s - 2 * s ** 3), span * (6 * s - 6 * s * s) / self.Delta if inside else 0.0,
-                 span * (6 - 12 * s) / self.Delta ** 2 if inside else 0.0)
+            y = a5(y_from, y_to - y_from, self.Delta, t - t_start)
             x = (self.x_stop, 0.0, 0.0)
         return tuple(np.array([yy, xx]) for yy, xx in zip(y, x))
 
@@ -173,7 +179,7 @@ class ArmSupervisor(ArmPDPlus):
         if self.phase == 4:
             tau = t - self.t_d
             lift = (self.y_lift + 0.5 * self.a_lift * tau * tau, self.a_lift * tau, self.a_lift)
-            y = blend(smoothstep5(tau / self.rejoin, self.rejoin), lift, tuple(v[0] for v in self.circle(t)))
+            y = blend(smoothstep5(tau, self.rejoin), lift, tuple(v[0] for v in self.circle(t)))
         d = tuple(np.array([yy, xx]) for yy, xx in zip(y, x))
         return d, d
 
@@ -193,60 +199,63 @@ class ArmSupervisor(ArmPDPlus):
 
     def _adjust(self, t):
         """The ground not reached within t_hat_inf: it is lower than thought, by eps (Fig. 14); the
-        law's target moves down with it, by (A.5) from where it is over Delta seconds."""
+        law's target moves down with it, by (A.5) over Delta from where it rests (t_hat_inf >=
+        delta + Delta: the first descent is over). The paper's test is "no stabilization"; this one
+        is "no impact yet", since an accumulation slower than t_hat_inf (c < 0) would otherwise
+        lower c_hat without end while the ground is being struck."""
         self.c_hat -= self.eps_adjust
         self.adjustments += 1
         self.adjusted_k += 1
         self.log.append(("adjust", t))
-        if self.phase == 1:
-            y_now = float(self.transition_path(t)[0][0])
-            self.descent = (max(t, self.tau0_k() + self.delta), y_now, self.c_hat - self.depth)
+        self.descent = (t, float(self.transition_path(t)[0][0]), self.c_hat - self.depth)
 
     def event(self, t, events, u):
         kinds = {kind for _, kind in events}
-        if self.phase == 0 and t >= self.tau0_k():
-            self.V0 = self.lyapunov(t, u)
-            self.V_cycles.append(self.V0)
-            self.depth = self.alpha * self.V0 ** self.depth_power
-            c = self.circle(t)
-            self.stop_from = tuple(tuple(float(v[i]) for v in c) for i in (0, 1))
-            x0, v0, a0 = self.stop_from[1]
-            self.x_stop = x0 + v0 * self.delta / 2 + a0 * self.delta ** 2 / 12
-            self.descent = (t + self.delta, self.c_hat, self.c_hat - self.depth)
-            self.t0 = self.t_inf = self.t_f = self.t_d = math.nan
-            self.adjusted_k = 0
-            self._switch(1, t)
-        if self.phase == 1 and "impact" not in kinds and t >= self._next_check():
-            self._adjust(t)
-        if self.phase == 1 and "impact" in kinds:
-            self.t0 = t
-            self.x_star = float(self.transition_path(t)[0][1])
-            self._switch(2, t)
-        if self.phase == 2 and "contact closed" in kinds:
-            self.t_inf = self.t_f = t
-            self.constrained = 1.0
-            self._switch(3, t)
-        if self.phase == 3 and "detachment" in kinds:
-            self.t_d = t
-            q, _, Mt, *_ = self.task(u)
-            need = max(0.0, -np.linalg.inv(Mt)[0, 0] * (1 + self.K_f) * self.desired_force(t))
-            self.a_lift = need + self.lift_accel
-            self.y_lift = float(q[0])
-            self.constrained = 0.0
-            self._switch(4, t)
         if self.phase == 4 and t >= self.t_d + self.rejoin:
             self.k += 1
             while self.tau0_k() < t:        # a cycle that ran late skips the transitions it missed
                 self.log.append(("skipped", self.tau0_k()))
                 self.k += 1
             self._switch(0, t)
+        if self.phase == 0 and t >= self.tau0_k():
+            self.V0 = self.lyapunov(t, u)
+            self.depth = self.alpha * self.V0 ** self.depth_power
+            c = self.circle(t)
+            self.stop_from = tuple(tuple(float(v[i]) for v in c) for i in (0, 1))
+            x0, v0, a0 = self.stop_from[1]
+            self.x_stop = x0 + v0 * self.delta / 2 + a0 * self.delta ** 2 / 12
+            self.descent = (t + self.delta, self.c_hat, self.c_hat - self.depth)
+            self.t0 = self.t_inf = self.t_d = math.nan
+            self.adjusted_k = 0
+            self._switch(1, t)
+        if self.phase == 1 and "impact" not in kinds and "contact closed" not in kinds and t >= self._next_check():
+            self._adjust(t)
+        if self.phase == 1 and ("impact" in kinds or "contact closed" in kinds):
+            self.t0 = t            # a tangential landing closes the contact without an impact
+            self.x_star = float(self.transition_path(t)[0][1])
+            self._switch(2, t)
+        if self.phase == 2 and "contact closed" in kinds:
+            self.t_inf = t
+            self.constrained = 1.0
+            self._switch(3, t)
+        if self.phase == 3 and "detachment" in kinds:
+            self.t_d = t
+            q, _, Mt, *_ = self.task(u)
+            need = max(0.0, -self._Minv11(Mt) * (1 + self.K_f) * self.desired_force(t))
+            self.a_lift = need + self.lift_accel
+            self.y_lift = float(q[0])
+            self.constrained = 0.0
+            self._switch(4, t)
+
+    @staticmethod
+    def _Minv11(Mt):
+        return Mt[1, 1] / (Mt[0, 0] * Mt[1, 1] - Mt[0, 1] * Mt[1, 0])
 
     def claim4_b(self, t, law):
         """b of Claim 4 (eq. 25), D M^-1 [-F + U_nc - D^T (1 + K_f) lambda_d]: the contact
         acceleration the LCP would give with lambda = 0, from the law's evaluation at t."""
-        Minv = np.linalg.inv(law["Mt"])
-        free = Minv @ (law["U_nc"] - law["Ct"] @ law["v"] - law["gt"])
-        return float(free[0] - Minv[0, 0] * (1 + self.K_f) * self.desired_force(t))
+        free = np.linalg.solve(law["Mt"], law["U_nc"] - law["Ct"] @ law["v"] - law["gt"])
+        return float(free[0] - self._Minv11(law["Mt"]) * (1 + self.K_f) * self.desired_force(t))
 
     def more_outputs(self, t, law):
         on_ground = self.phase == 3

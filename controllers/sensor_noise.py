@@ -9,11 +9,12 @@ import numpy as np
 from cosim.block import Block
 
 CHANNELS = ("theta1", "theta2", "omega1", "omega2", "lambda")
+MEASURED = tuple(f"{name}_measured" for name in CHANNELS)
 
 
 class SensorNoise(Block):
     inputs = {name: 0.0 for name in CHANNELS}
-    outputs = tuple(f"{name}_measured" for name in CHANNELS)
+    outputs = MEASURED
     parameters = {"sigma_theta": 1e-4, "sigma_omega": 1e-3, "sigma_lambda": 0.05, "seed": 1.0}
     units = {"theta1": "rad", "theta2": "rad", "omega1": "rad/s", "omega2": "rad/s", "lambda": "N",
              "theta1_measured": "rad", "theta2_measured": "rad", "omega1_measured": "rad/s",
@@ -34,4 +35,13 @@ class SensorNoise(Block):
         self.noise = self.sigma * self.rng.standard_normal(len(CHANNELS))
 
     def output(self, t, u):
-        return {f"{name}_measured": u[name] + n for name, n in zip(CHANNELS, self.noise)}
+        return {m: u[name] + n for m, name, n in zip(MEASURED, CHANNELS, self.noise)}
+
+    # the rollback copy: the generator's state and this interval's samples (a deep copy of the
+    # Generator object costs 30x more, at every step)
+    def get_state(self):
+        return self.rng.bit_generator.state, self.noise.copy()
+
+    def set_state(self, state):
+        self.rng.bit_generator.state, noise = state
+        self.noise = noise.copy()

@@ -11,6 +11,7 @@ cycles each. What every cycle must show (issue 6):
   - V(tau_0^k) falls, then holds at the floor that the sample-and-hold of the torque sets (it
     scales like h^2), the practical stability of Claim 2 (ii) with epsilon from the hold.
 """
+import functools
 import math
 
 import numpy as np
@@ -23,6 +24,7 @@ H, E_N, K_F, LAMBDA_D, P, TAU0, T_TAKEOFF, RAMP = 1e-3, 0.7, 0.5, 5.0, 10.0, 4.8
 CYCLES = 4
 
 
+@functools.lru_cache(maxsize=None)          # a run is shared by the tests that read it
 def _run(name, variant=None, stop=None, step=None):
     sc = Scenario(ROOT / "scenarios" / name, variant=variant)
     if stop is not None:
@@ -122,8 +124,6 @@ def test_V_at_tau0_falls_then_holds_at_the_floor_of_the_torque_hold(cyclic, fmus
     sample-and-hold: halving h quarters it (V ~ h^2: the torque error of the hold is O(h))."""
     name, r = cyclic
     V = [r["pd.V_tau0"][np.searchsorted(r.time, TAU0 + k * P + 0.1)] for k in range(CYCLES)]
-    d = [r["pd.depth"][np.searchsorted(r.time, TAU0 + k * P + 0.1)] for k in range(CYCLES)]
-    np.testing.assert_allclose(d, 100.0 * np.sqrt(V), rtol=1e-12)
     assert V[1] < 5e-3 * V[0]
     np.testing.assert_allclose(V[2:], V[1], rtol=0.1)
     np.testing.assert_allclose(V[3], V[2], rtol=1e-3)

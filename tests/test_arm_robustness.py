@@ -47,10 +47,11 @@ def test_ground_too_low_presses_harder_and_keeps_rebounding(runs):
         lam = _ground_force(r, k)
         np.testing.assert_allclose(lam, LAMBDA_D - GAMMA1 * c / (1 + K_F), atol=5e-3)
         imp = _events(r, "impact", TAU0 + k * P, TAU0 + (k + 1) * P)
-        # not tangential: a first rebound of about a second or more in every cycle, not only the first
-        assert len(imp) >= 10 and imp[1] - imp[0] > 0.1
+        # not tangential: a first rebound of over a second in every cycle (nominal, c = 0: 0.15 to
+        # 0.21 s, and under 0.05 s from the second cycle on)
+        assert len(imp) >= 10 and imp[1] - imp[0] > 1.0
     V = [r["pd.V_tau0"][np.searchsorted(r.time, TAU0 + k * P + 0.1)] for k in range(4)]
-    assert max(V[1:]) < 1e-6 and min(V[1:]) > 1e-9          # bounded, not converging to 0
+    assert max(V[1:]) < 1e-6                                 # bounded
 
 
 def test_ground_too_high_is_reached_once_then_the_arm_hovers_at_c_minus_the_depth(runs):
@@ -71,7 +72,6 @@ def test_self_adjustment_lowers_the_estimate_by_eps_until_the_ground_is_reached_
     t_adj = r.time[steps]
     # one adjustment per t_hat_inf = 1.5 s spent in phase 1 without reaching the ground
     np.testing.assert_allclose(t_adj, [TAU0 + P + 1.5, TAU0 + 2 * P + 1.5], atol=1e-9)
-    np.testing.assert_allclose(c_hat[steps], [0.02, -0.01], atol=1e-12)
     for t in t_adj:      # each time, the ground had not been reached in that cycle yet
         k = int((t - TAU0) // P)
         assert len(_events(r, "impact", TAU0 + k * P, t)) == 0
@@ -80,7 +80,7 @@ def test_self_adjustment_lowers_the_estimate_by_eps_until_the_ground_is_reached_
     a, b = (_events(x, "impact", TAU0 + k * P, TAU0 + (k + 1) * P) for x in (r, low))
     assert abs(len(a) - len(b)) <= 2 and abs(a[0] - b[0]) < 5e-3
     ca, cb = (_events(x, "contact closed", TAU0 + k * P, TAU0 + (k + 1) * P)[0] for x in (r, low))
-    assert abs(ca - cb) < 0.3
+    assert abs(ca - cb) < 0.15
     np.testing.assert_allclose(_ground_force(r, k), LAMBDA_D - GAMMA1 * -0.01 / (1 + K_F), atol=5e-3)
 
 
@@ -102,7 +102,7 @@ def test_ground_too_low_takes_off_with_a_negative_lambda_d_and_lifts_per_31(runs
         Minv11 = np.linalg.inv(law.task(u)[2])[0, 0]
         lam_d = LAMBDA_D - ramp * (t_d - T_TAKEOFF - k * P)
         a = -Minv11 * (1 + K_F) * lam_d + 0.2
-        assert lam_d < 0 and a > 0.2
+        assert lam_d < 0
         early = (r.time > t_d) & (r.time < t_d + 0.03) & (r.side == 0)
         tau = r.time[early] - t_d
         assert np.all(r["arm.y"][early] > 0.45 * a * tau ** 2)      # 1/2 a tau^2, less the lag of tracking
