@@ -16,7 +16,8 @@ blocks react (with the pre-impact velocities ``*_pre`` in place of the velocitie
 then lets the blocks see the event. An event within ``coincidence_tol`` of the end of the step (a
 time event, say) is the same event point: the controller sees both at once. An event at the very
 start of a step (new inputs that pull a closed contact open it at once) is an event point at that
-communication point: the blocks react there and the step is taken again.
+communication point: the blocks react there, seeing the plant as it is at t (the contact about to
+open), and the step is taken again with their reaction.
 """
 from __future__ import annotations
 
@@ -280,13 +281,15 @@ class Master:
                     t_ev = min(t_ev, last[1])
         return t_ev
 
-    def _start_events(self, comps, t: float, delivered: set) -> list[tuple[str, str]]:
-        """Events our plant FMUs processed at the very start of the step just taken (at t)."""
+    def _start_events(self, t: float, delivered: set) -> list[tuple[str, str]]:
+        """Events our plant FMUs processed at the very start of the step just taken (at t), when
+        it is the step's last event (an event inside the step as well is located first)."""
         found = []
-        for c in comps:
+        for name in self.locate:
+            c = self.components[name]
             last = c.last_event()
-            if last and last[1] == t and (c.name, last[0], t) not in delivered:
-                found.append((c.name, last[0]))
+            if last and last[1] == t and (name, last[0], t) not in delivered:
+                found.append((name, last[0]))
         return found
 
     def run(self, start: float, stop: float, progress=None, initialize: bool = True) -> Result:
@@ -323,7 +326,7 @@ class Master:
             self._step_all(comps, t, t_next)
             steps += 1
             if locating:
-                at_start = self._start_events(comps, t, delivered)
+                at_start = self._start_events(t, delivered)
                 if at_start:
                     # the inputs set at t changed the plant at once (a contact they pull opens): the
                     # event is at the communication point t itself, so the blocks react there and
@@ -333,15 +336,20 @@ class Master:
                     rollbacks += 1
                     delivered |= {(name, kind, t) for name, kind in at_start}
                     events += [(t, name, kind) for name, kind in at_start]
-                    sides[-1] = -1
+                    for name, _ in at_start:
+                        last_located[name] = t
                     self.exchange()
                     for c in comps:
                         if hasattr(c, "on_event"):
                             c.on_event(t, at_start)
                     self.exchange()
-                    times.append(t)
-                    rows.append(self._row())
-                    sides.append(1)
+                    if self.record_pre_events and sides[-1] == 0:
+                        sides[-1] = -1          # the sample at t, before the blocks reacted
+                        times.append(t)
+                        rows.append(self._row())
+                        sides.append(1)
+                    else:
+                        rows[-1], sides[-1] = self._row(), 1
                     continue
                 t_ev = self._earliest_event(t, t_next, saved, before, last_located)
                 if t_ev < t_next - self.coincidence_tol:

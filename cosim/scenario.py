@@ -19,7 +19,8 @@ figure). Layout::
     [[checks]]      name, kind (bound | impact_times | at_impacts | events | conservation | reference), ...
     [variants.NAME] tables that replace or extend the above: `cosim run --variant NAME`
     base = "other.toml"   (first line) this file's tables replace or extend those of other.toml
-                    (a path relative to this file; its variants are not inherited)
+                    (a path relative to this file; its variants are not inherited; files the
+                    tables name, such as a reference's, are found next to this file)
 
 Every error names the file, the key and what would be valid.
 """
@@ -153,8 +154,7 @@ def _read_with_base(path: Path, chain: tuple) -> dict:
     try:
         data = tomllib.loads(path.read_text())
     except FileNotFoundError:
-        where = f"{chain[-1]}: base = '{path.name}'" if chain else f"{path}"
-        raise ScenarioError(f"{where}: no such scenario file") from None
+        raise ScenarioError(f"{path}: no such scenario file") from None
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(f"{path}: not valid TOML: {err}") from None
     _keys(data, TOP_KEYS, "", path)
@@ -164,6 +164,8 @@ def _read_with_base(path: Path, chain: tuple) -> dict:
     if not isinstance(base, str):
         raise ScenarioError(f"{path}: 'base' = {base!r} must be the file name of another scenario")
     target = (path.parent / base).resolve()
+    if not target.is_file():
+        raise ScenarioError(f"{path}: base = '{base}': no such scenario file ({target})")
     if target in chain or target == path.resolve():
         raise ScenarioError(f"{path}: base = '{base}' makes a cycle ({' -> '.join(str(c) for c in chain + (path,))})")
     inherited = _read_with_base(target, chain + (path.resolve(),))
@@ -195,7 +197,7 @@ class Scenario:
             if not isinstance(variants[variant].get("components", {}), dict):
                 raise ScenarioError(f"{self.path}: variants.{variant}.components must be a table of components")
             data = _merge(data, variants[variant])
-            _keys(data, TOP_KEYS - {"variants"}, "", self.path)
+            _keys(data, TOP_KEYS - {"variants", "base"}, "", self.path)
         self.variants = list(variants)
         self.variant = variant
         self.data = data

@@ -51,3 +51,27 @@ class Clock(Block):
         if any(kind == "time" for _, kind in events):
             self.n += 1
             self.seen.append((t, tuple(events), u["y"]))
+
+
+class Lifter(Block):
+    """A force on a ball resting on the floor: 0, then F1 from t_lift (a time event), then F2 from
+    the detachment it sees."""
+    inputs = {}
+    outputs = ("F",)
+    parameters = {"t_lift": 0.5, "F1": 19.62, "F2": 29.43}
+
+    def start(self, t):
+        self.F, self.seen = 0.0, []
+
+    def output(self, t, u):
+        return {"F": self.F}
+
+    def next_event(self, t):
+        return self.t_lift if t < self.t_lift else math.inf
+
+    def event(self, t, events, u):
+        if t >= self.t_lift and self.F == 0.0:
+            self.F = self.F1
+        if any(kind == "detachment" for _, kind in events):
+            self.F = self.F2
+            self.seen.append(t)

@@ -323,6 +323,9 @@ def test_a_scenario_extends_its_base_and_bad_bases_are_named(tmp_path, fmus):
     (tmp_path / "e.toml").write_text('base = "d.toml"\n')
     with pytest.raises(ScenarioError, match=r"base = 'd\.toml' makes a cycle"):
         Scenario(tmp_path / "d.toml")
+    (tmp_path / "g.toml").write_text(BALL_AND_RAMP + '\n[variants.v]\nbase = "a.toml"\n')
+    with pytest.raises(ScenarioError, match=r"g\.toml: unknown key 'base'"):
+        Scenario(tmp_path / "g.toml", variant="v")
     (tmp_path / "f.toml").write_text('base = 5\n')
     with pytest.raises(ScenarioError, match=r"f\.toml: 'base' = 5 must be the file name of another scenario"):
         Scenario(tmp_path / "f.toml")

@@ -165,3 +165,40 @@ def test_the_order_of_the_components_does_not_matter(fmus):
     b = Scenario(path).run()
     assert np.array_equal(a.time, b.time)
     np.testing.assert_array_equal(a["plant.y1"], b["plant.y1"])
+
+
+LIFTED_BALL = """
+connections = ["lift.F -> ball.F"]
+[scenario]
+title = "a ball resting on the floor, lifted"
+paper = "none: a closed form"
+[time]
+stop = 1.0
+step = 0.1
+[components.ball]
+fmu = "BouncingBall"
+parameters = { h0 = 0.0, e = 0.5 }
+[components.lift]
+block = "tests/blocks.py:Lifter"
+parameters = { t_lift = 0.5, F1 = 19.62, F2 = 29.43 }
+"""
+
+
+@pytest.mark.parametrize("pre_events", [True, False])
+def test_a_contact_that_new_inputs_open_is_an_event_at_that_communication_point(tmp_path, fmus, pre_events):
+    """At the time event t = 0.5 the force becomes 2 m g: the contact opens at once, at the start
+    of the next step. The block sees the detachment at 0.5 itself and answers with 3 m g, so the
+    flight is h = (F2/m - g)(t - 0.5)^2 / 2 = g (t - 0.5)^2 exactly; one detachment logged, at 0.5;
+    a sample before and one after at 0.5 (one only, the after, without pre-event samples)."""
+    sc = scenario(tmp_path, LIFTED_BALL)
+    master = sc.master()
+    master.record_pre_events = pre_events
+    r = master.run(sc.start, sc.stop)
+    assert master.components["lift"].block.seen == [0.5]
+    assert [(t, c, k) for t, c, k in r.events if k != "time"] == [(0.5, "ball", "detachment")]
+    at = np.flatnonzero(r.time == 0.5)
+    assert list(r.side[at]) == ([-1, 1] if pre_events else [1])
+    assert r["lift.F"][at[-1]] == 29.43
+    flying = r.time > 0.5
+    np.testing.assert_allclose(r["ball.h"][flying], G * (r.time[flying] - 0.5) ** 2, rtol=1e-12, atol=1e-15)
+    assert np.all(r["ball.h"][r.time <= 0.5] == 0.0)
