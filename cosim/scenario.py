@@ -30,7 +30,6 @@ import copy
 import importlib.util
 import math
 import sys
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -40,6 +39,7 @@ from .block import Block
 from .build import ROOT, find_fmu
 from .components import BlockComponent, FMUComponent
 from .fmu import FMU
+from .errors import read_toml
 from .master import Connection, ConfigError, Master, Result
 
 
@@ -151,12 +151,7 @@ def _merge(base: dict, over: dict) -> dict:
 
 def _read_with_base(path: Path, chain: tuple) -> dict:
     """The file's tables, merged over those of its `base` file (recursively)."""
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ScenarioError(f"{path}: no such scenario file") from None
-    except tomllib.TOMLDecodeError as err:
-        raise ScenarioError(f"{path}: not valid TOML: {err}") from None
+    data = read_toml(path, ScenarioError, "scenario file")
     _keys(data, TOP_KEYS, "", path)
     base = data.pop("base", None)
     if base is None:

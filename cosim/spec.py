@@ -24,9 +24,10 @@ from __future__ import annotations
 
 import math
 import re
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from .errors import read_toml
 
 
 class SpecError(ValueError):
@@ -130,12 +131,7 @@ def _user_variable(entry: dict, causality: str, where: str, path: Path) -> Varia
 def load_spec(path: str | Path) -> Spec:
     """Reads ``model.toml`` and returns the checked spec with every variable numbered."""
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise SpecError(f"{path}: no such spec file") from None
-    except tomllib.TOMLDecodeError as err:
-        raise SpecError(f"{path}: not valid TOML: {err}") from None
+    data = read_toml(path, SpecError, "spec file")
     _check_keys(data, {"model_name", "description", "kind", "experiment", "coordinates", "contacts",
                        "parameters", "inputs", "outputs", "check"}, "", path)
     model_name = _need(data, "model_name", "the spec", path)
