@@ -45,14 +45,21 @@ class ArmPDPlus(Block):
         if self.constrained and not 0.0 <= self.K_f < 1.0:
             raise ValueError(f"ArmPDPlus: K_f = {self.K_f}; the sampled force loop contracts only for 0 <= K_f < 1")
 
-    def desired(self, t):
-        """(q_d, q_d', q_d'') in q = (y, x); y_d = 0 in the constrained phase."""
+    def circle(self, t):
+        """c(t) = (yc + r sin(2 pi t/P), xc + r cos(2 pi t/P)) in q = (y, x), with its first two
+        derivatives."""
         w = 2 * math.pi / self.P
         c, s = math.cos(w * t), math.sin(w * t)
-        on = 0.0 if self.constrained else 1.0
-        return (np.array([on * (self.yc + self.r * s), self.xc + self.r * c]),
-                np.array([on * self.r * w * c, -self.r * w * s]),
-                np.array([-on * self.r * w * w * s, -self.r * w * w * c]))
+        return (np.array([self.yc + self.r * s, self.xc + self.r * c]), np.array([self.r * w * c, -self.r * w * s]),
+                np.array([-self.r * w * w * s, -self.r * w * w * c]))
+
+    def desired(self, t):
+        """(q_d, q_d', q_d'') in q = (y, x): the circle; y_d = 0 in the constrained phase."""
+        d = self.circle(t)
+        if self.constrained:
+            for v in d:
+                v[0] = 0.0
+        return d
 
     def joint_model(self, th, om):
         """M_theta, the Christoffel C_theta, g_theta, J and J' at (theta, theta')."""

@@ -126,13 +126,6 @@ class ArmSupervisor(PhaseLog, ArmPDPlus):
         self.a_lift = self.y_lift = math.nan
         self.descent, self.adjustments, self.adjusted_k = None, 0, 0
 
-    def circle(self, t):
-        """c(t) in q = (y, x), with its first two derivatives, whatever the phase."""
-        w = 2 * math.pi / self.P
-        c, s = math.cos(w * t), math.sin(w * t)
-        return (np.array([self.yc + self.r * s, self.xc + self.r * c]), np.array([self.r * w * c, -self.r * w * s]),
-                np.array([-self.r * w * w * s, -self.r * w * w * c]))
-
     def tau0_k(self):
         return self.tau0 + self.k * self.P
 
@@ -145,9 +138,9 @@ class ArmSupervisor(PhaseLog, ArmPDPlus):
     def desired_force(self, t):
         return self.lambda_d - self.ramp * max(0.0, t - self.ramp_start())
 
-    def _on_ground_x(self, t):
+    def _on_ground_x(self, t, circle):
         """q_2d(t) of the constrained phase and after: q_2d* blended into x_d(t) from t_inf."""
-        c = tuple(v[1] for v in self.circle(t))
+        c = tuple(v[1] for v in circle)
         if math.isnan(self.t_inf):
             return c
         return blend(smoothstep5(t - self.t_inf, self.rejoin), (self.x_star, 0.0, 0.0), c)
@@ -174,12 +167,13 @@ class ArmSupervisor(PhaseLog, ArmPDPlus):
         if self.phase == 2:
             return ((np.array([self.c_hat, self.x_star]), zero, zero),
                     (np.array([self.c_hat - self.depth, self.x_star]), zero, zero))
-        x = self._on_ground_x(t)
+        c = self.circle(t)
+        x = self._on_ground_x(t, c)
         y = (self.c_hat, 0.0, 0.0)
         if self.phase == 4:
             tau = t - self.t_d
             lift = (self.y_lift + 0.5 * self.a_lift * tau * tau, self.a_lift * tau, self.a_lift)
-            y = blend(smoothstep5(tau, self.rejoin), lift, tuple(v[0] for v in self.circle(t)))
+            y = blend(smoothstep5(tau, self.rejoin), lift, tuple(v[0] for v in c))
         d = tuple(np.array([yy, xx]) for yy, xx in zip(y, x))
         return d, d
 

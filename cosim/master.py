@@ -281,6 +281,13 @@ class Master:
                     t_ev = min(t_ev, last[1])
         return t_ev
 
+    def _react(self, comps, t: float, events: list[tuple[str, str]]) -> None:
+        """The blocks see the events at t, and their reaction reaches the others."""
+        for c in comps:
+            if hasattr(c, "on_event"):
+                c.on_event(t, events)
+        self.exchange()
+
     def _start_events(self, t: float, delivered: set) -> list[tuple[str, str]]:
         """Events our plant FMUs processed at the very start of the step just taken (at t), when
         it is the step's last event (an event inside the step as well is located first)."""
@@ -305,10 +312,7 @@ class Master:
         self.exchange()
         # the start is an event point for the blocks: they plan from the state the others start in
         events = [(start, name, "time") for name in self._time_event(comps, start - 2 * eps, start, eps)[1]]
-        for c in comps:
-            if hasattr(c, "on_event"):
-                c.on_event(start, [("master", "start")] + [(name, kind) for _, name, kind in events])
-        self.exchange()
+        self._react(comps, start, [("master", "start")] + [(name, kind) for _, name, kind in events])
         times, rows, sides = [start], [self._row()], [0]
         steps, rollbacks = 0, 0
         last_located = {name: -math.inf for name in self.components}
@@ -339,10 +343,7 @@ class Master:
                     for name, _ in at_start:
                         last_located[name] = t
                     self.exchange()
-                    for c in comps:
-                        if hasattr(c, "on_event"):
-                            c.on_event(t, at_start)
-                    self.exchange()
+                    self._react(comps, t, at_start)
                     if self.record_pre_events and sides[-1] == 0:
                         sides[-1] = -1          # the sample at t, before the blocks reacted
                         times.append(t)
@@ -390,10 +391,9 @@ class Master:
                     sides.append(-1)
                 # the blocks react to the post-event outputs, and their reaction reaches the others
                 self.exchange()
-                for c in comps:
-                    if hasattr(c, "on_event"):
-                        c.on_event(t, here)
-            self.exchange()
+                self._react(comps, t, here)
+            else:
+                self.exchange()
             times.append(t)
             rows.append(self._row())
             sides.append(1 if here else 0)

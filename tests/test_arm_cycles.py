@@ -12,7 +12,6 @@ cycles each. What every cycle must show (issue 6):
     scales like h^2), the practical stability of Claim 2 (ii) with epsilon from the hold.
 """
 import functools
-import math
 
 import numpy as np
 import pytest
@@ -20,7 +19,9 @@ import pytest
 from cosim.build import ROOT
 from cosim.scenario import Scenario, load_module
 
-H, E_N, K_F, LAMBDA_D, P, TAU0, T_TAKEOFF, RAMP = 1e-3, 0.7, 0.5, 5.0, 10.0, 4.8, 9.75, 20.0
+from arm_cycle import H, K_F, LAMBDA_D, P, RAMP, T_TAKEOFF, TAU0, V_at_tau0, cycle_events
+
+E_N = 0.7            # the plant's restitution (model.toml, Sec. 5)
 CYCLES = 4
 
 
@@ -42,17 +43,11 @@ def cyclic(request, fmus):
     return request.param, r
 
 
-def _events(r, kind, lo=-math.inf, hi=math.inf):
-    return np.array([t for t, c, k in r.events if c == "arm" and k == kind and lo <= t < hi])
-
-
 def _cycle_times(r, k):
     """(tau_0, t_0, t_inf, t_d) of cycle k, from the plant's events (not the supervisor's)."""
-    tau0 = TAU0 + k * P
-    imp = _events(r, "impact", tau0, tau0 + P)
-    (t_inf,) = _events(r, "contact closed", tau0, tau0 + P)
-    (t_d,) = _events(r, "detachment", tau0, tau0 + P)
-    return tau0, imp, t_inf, t_d
+    (t_inf,) = cycle_events(r, k, "contact closed")
+    (t_d,) = cycle_events(r, k, "detachment")
+    return TAU0 + k * P, cycle_events(r, k, "impact"), t_inf, t_d
 
 
 def test_each_accumulation_ends_at_t_inf_and_the_contact_stays_closed_until_take_off(cyclic):
@@ -123,7 +118,7 @@ def test_V_at_tau0_falls_then_holds_at_the_floor_of_the_torque_hold(cyclic, fmus
     repeats: V(tau_0^k) is the same to 1e-3 (the closed loop has a periodic orbit), the floor of the
     sample-and-hold: halving h quarters it (V ~ h^2: the torque error of the hold is O(h))."""
     name, r = cyclic
-    V = [r["pd.V_tau0"][np.searchsorted(r.time, TAU0 + k * P + 0.1)] for k in range(CYCLES)]
+    V = [V_at_tau0(r, k) for k in range(CYCLES)]
     assert V[1] < 5e-3 * V[0]
     np.testing.assert_allclose(V[2:], V[1], rtol=0.1)
     np.testing.assert_allclose(V[3], V[2], rtol=1e-3)
@@ -150,8 +145,8 @@ def test_without_event_location_the_switches_are_late_by_up_to_a_step(fmus):
         _, imp_x, t_inf_x, _ = _cycle_times(exact, k)
         print(f"cycle {k}: t_inf located {t_inf_x:.6f}, seen on the grid {seen_inf:.6f}; "
               f"first impact {imp_x[0]:.6f} vs {seen_t0:.6f}")
-    V_exact = [exact["pd.V_tau0"][np.searchsorted(exact.time, TAU0 + k * P + 0.1)] for k in range(CYCLES)]
-    V_grid = [grid["pd.V_tau0"][np.searchsorted(grid.time, TAU0 + k * P + 0.1)] for k in range(CYCLES)]
+    V_exact = [V_at_tau0(exact, k) for k in range(CYCLES)]
+    V_grid = [V_at_tau0(grid, k) for k in range(CYCLES)]
     print("V(tau_0^k) located:", V_exact, "fixed grid:", V_grid)
     np.testing.assert_allclose(V_grid[0], V_exact[0], rtol=1e-9)     # no event before the first tau_0
     np.testing.assert_allclose(V_grid[3], V_grid[2], rtol=1e-2)      # it still settles into a cycle

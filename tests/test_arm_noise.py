@@ -7,12 +7,13 @@ std(e) = K_f sigma_lambda / sqrt(1 - K_f^2) (r, ~1e-4 N here, is negligible agai
 import math
 
 import numpy as np
-import pytest
 
 from cosim.build import ROOT
 from cosim.scenario import Scenario
 
-K_F, SIGMA_LAMBDA, LAMBDA_D, P, TAU0, T_TAKEOFF = 0.5, 0.05, 5.0, 10.0, 4.8, 9.75
+from arm_cycle import K_F, LAMBDA_D, P, T_TAKEOFF, V_at_tau0, cycle_events
+
+SIGMA_LAMBDA = 0.05          # scenarios/arm_noise.toml
 
 
 def _run(name, stop=None, **noise):
@@ -43,12 +44,12 @@ def test_with_noise_every_cycle_still_closes_and_the_force_error_is_the_AR1_of_t
     assert all(c.passed for c in checks), [str(c) for c in checks]
     want = K_F * SIGMA_LAMBDA / math.sqrt(1 - K_F ** 2)
     for k in range(4):
-        (t_inf,) = [t for t, c, kk in r.events if c == "arm" and kk == "contact closed" and TAU0 + k * P <= t < TAU0 + (k + 1) * P]
+        (t_inf,) = cycle_events(r, k, "contact closed")
         on = (r.side == 0) & (r.time > t_inf + 0.02) & (r.time < T_TAKEOFF + k * P)
         e = r["arm.lambda"][on] - LAMBDA_D
         assert on.sum() > 3000
         assert abs(e.std() / want - 1) < 0.06, (k, e.std(), want)
         assert abs(e.mean()) < 4 * want / math.sqrt(on.sum())
-        V = r["pd.V_tau0"][np.searchsorted(r.time, TAU0 + k * P + 0.1)]
+        V = V_at_tau0(r, k)
         if k:   # the noise sets V's floor now: far above the hold's 2.6e-8 J, still small
             assert 1e-7 < V < 1e-4

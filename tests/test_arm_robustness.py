@@ -14,7 +14,7 @@ import pytest
 from cosim.build import ROOT
 from cosim.scenario import Scenario
 
-GAMMA1, K_F, LAMBDA_D, P, TAU0, T_TAKEOFF = 8.0, 0.5, 5.0, 10.0, 4.8, 9.75
+from arm_cycle import GAMMA1, H, K_F, LAMBDA_D, P, RAMP, T_TAKEOFF, TAU0, V_at_tau0, cycle_events, events
 
 
 @pytest.fixture(scope="module")
@@ -29,12 +29,8 @@ def runs(fmus):
     return out
 
 
-def _events(r, kind, lo, hi):
-    return np.array([t for t, c, k in r.events if c == "arm" and k == kind and lo <= t < hi])
-
-
 def _ground_force(r, k):
-    (t_inf,) = _events(r, "contact closed", TAU0 + k * P, TAU0 + (k + 1) * P)
+    (t_inf,) = cycle_events(r, k, "contact closed")
     # the sampled force loop contracts by K_f per step: settled to 1e-6 after 20 steps
     on = (r.side == 0) & (r.time > t_inf + 0.02) & (r.time < T_TAKEOFF + k * P)
     assert on.sum() >= 5
@@ -46,11 +42,11 @@ def test_ground_too_low_presses_harder_and_keeps_rebounding(runs):
     for k in range(4):
         lam = _ground_force(r, k)
         np.testing.assert_allclose(lam, LAMBDA_D - GAMMA1 * c / (1 + K_F), atol=5e-3)
-        imp = _events(r, "impact", TAU0 + k * P, TAU0 + (k + 1) * P)
+        imp = cycle_events(r, k, "impact")
         # not tangential: once tracking has converged (k >= 1) a first rebound of over a second
         # (nominal, c = 0: 0.15 to 0.21 s); cycle 0's depth of 0.73 m keeps its flights short
         assert len(imp) >= 10 and (k == 0 or imp[1] - imp[0] > 1.0)
-    V = [r["pd.V_tau0"][np.searchsorted(r.time, TAU0 + k * P + 0.1)] for k in range(4)]
+    V = [V_at_tau0(r, k) for k in range(4)]
     assert max(V[1:]) < 1e-6                                 # bounded
 
 
@@ -67,19 +63,19 @@ def test_ground_too_high_is_reached_once_then_the_arm_hovers_at_c_minus_the_dept
 
 def test_self_adjustment_lowers_the_estimate_by_eps_until_the_ground_is_reached_then_runs_as_c_below(runs):
     r, low = runs["selfadjust"], runs["low"]
-    c_hat, n_adj = r["pd.c_hat"], r["pd.adjustments"]
+    n_adj = r["pd.adjustments"]
     steps = np.flatnonzero(np.diff(n_adj) > 0) + 1
     t_adj = r.time[steps]
     # one adjustment per t_hat_inf = 1.5 s spent in phase 1 without reaching the ground
     np.testing.assert_allclose(t_adj, [TAU0 + P + 1.5, TAU0 + 2 * P + 1.5], atol=1e-9)
     for t in t_adj:      # each time, the ground had not been reached in that cycle yet
         k = int((t - TAU0) // P)
-        assert len(_events(r, "impact", TAU0 + k * P, t)) == 0
+        assert len(events(r, "impact", TAU0 + k * P, t)) == 0
     # the last cycle is the c < 0 case: same accumulation and take-off as arm_constraint_low's
     k = 3
-    a, b = (_events(x, "impact", TAU0 + k * P, TAU0 + (k + 1) * P) for x in (r, low))
+    a, b = (cycle_events(x, k, "impact") for x in (r, low))
     assert abs(len(a) - len(b)) <= 2 and abs(a[0] - b[0]) < 5e-3
-    ca, cb = (_events(x, "contact closed", TAU0 + k * P, TAU0 + (k + 1) * P)[0] for x in (r, low))
+    ca, cb = (cycle_events(x, k, "contact closed")[0] for x in (r, low))
     assert abs(ca - cb) < 0.15
     np.testing.assert_allclose(_ground_force(r, k), LAMBDA_D - GAMMA1 * -0.01 / (1 + K_F), atol=5e-3)
 
@@ -90,10 +86,10 @@ def test_ground_too_low_takes_off_with_a_negative_lambda_d_and_lifts_per_31(runs
     the first sample past t_takeoff + (lambda_d + gamma1 |c| / (1 + K_f)) / ramp. Condition (31)
     then asks for q_1d'' >= -[M^-1]_11 (1 + K_f) lambda_d(t_d-) > 0, plus the margin 0.2 m/s^2."""
     from cosim.scenario import load_module
-    r, c, ramp, h = runs["low"], -0.01, 20.0, 1e-3
+    r, c, ramp, h = runs["low"], -0.01, RAMP, H
     law = load_module(ROOT / "controllers" / "arm_pdplus.py").ArmPDPlus()
     for k in range(4):
-        (t_d,) = _events(r, "detachment", TAU0 + k * P, TAU0 + (k + 1) * P)
+        (t_d,) = cycle_events(r, k, "detachment")
         lam_end = -GAMMA1 * abs(c) / (1 + K_F)
         want = T_TAKEOFF + k * P + (LAMBDA_D - lam_end) / ramp
         assert want <= t_d + 1e-9 <= want + h + 1e-9

@@ -7,7 +7,7 @@ import pytest
 
 from cosim.build import ROOT
 from cosim.scenario import Scenario
-from conftest import write_scenario
+from conftest import blocks_scenario, write_scenario
 
 G = 9.81
 
@@ -167,21 +167,14 @@ def test_the_order_of_the_components_does_not_matter(fmus):
     np.testing.assert_array_equal(a["plant.y1"], b["plant.y1"])
 
 
-LIFTED_BALL = """
-connections = ["lift.F -> ball.F"]
-[scenario]
-title = "a ball resting on the floor, lifted"
-paper = "none: a closed form"
-[time]
-stop = 1.0
-step = 0.1
-[components.ball]
-fmu = "BouncingBall"
-parameters = { h0 = 0.0, e = 0.5 }
-[components.lift]
-block = "tests/blocks.py:Lifter"
-parameters = { t_lift = 0.5, F1 = 19.62, F2 = 29.43 }
-"""
+LIFTED_BALL = blocks_scenario('"lift.F -> ball.F"', """
+    [components.ball]
+    fmu = "BouncingBall"
+    parameters = { h0 = 0.0, e = 0.5 }
+    [components.lift]
+    block = "tests/blocks.py:Lifter"
+    parameters = { t_lift = 0.5, F1 = 19.62, F2 = 29.43 }
+    """)
 
 
 @pytest.mark.parametrize("pre_events", [True, False])
