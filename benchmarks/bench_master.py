@@ -1,102 +1,168 @@
-"""Benchmark of the master (printed ratios, measured in one process; no assertion on time).
+"""Benchmark of the master's per-step overhead (printed ratios against targets; no assertion on time).
 
-1. Per-step overhead: one BouncingBall FMU over the same grid, stepped by cosim's master (with
-   and without event location) and by ``fmpy.simulate_fmu`` (the FMU extracted and instantiated
-   once for both, all outputs recorded at every step). Target: master / fmpy <= 1.5.
-2. The cost of event location on scenarios/billiard_pentagon.toml: steps, rollbacks, wall time
-   and the tracking error at t >= 6 s, with location on and off.
+Every timing is the median of ``--repeat`` runs of each contestant, interleaved (A B C A B C ...)
+in this one process, and is printed next to an agreement figure.
 
-    .venv/bin/python benchmarks/bench_master.py [--repeat N]
+1. BouncingBall (e = 1: a bounce every 0.9 s, forever), 200 s on a 0.01 s grid (20 000 steps), all
+   its Real and Integer outputs read after every step, driven by
+   - ``fmpy.simulate_fmu`` (the FMU extracted and instantiated once, reset before each run),
+   - the master on a fixed grid, and with events located,
+   - benchmarks/step_host.c, a plain C host (compiled with gcc into a temporary directory), which
+     times its stepping loop itself.
+   A Python contestant's time is its whole run (initialization included) over its steps.
+   Targets: master / fmpy per step <= 1/3; located / fixed-grid run <= 1.2; master / C host per
+   step printed (the C host is the floor).
+2. Scenarios, ``Scenario(path).run()`` (FMU extraction and instantiation included):
+   scenarios/arm_cyclic_pdplus.toml, target: half its wall time at commit 22f393c
+   (ARM_TODAY), and scenarios/billiard_pentagon.toml with event location on and off, target:
+   located / fixed-grid run <= 1.2.
+
+    .venv/bin/python benchmarks/bench_master.py             # builds the FMUs first if needed
+    .venv/bin/python benchmarks/bench_master.py --repeat 9
+    .venv/bin/python benchmarks/bench_master.py --quick     # a smoke test: 20 s of ball, one run each
 """
 from __future__ import annotations
 
 import argparse
+import statistics
+import subprocess
+import tempfile
 import time
 from pathlib import Path
 
 import fmpy
 import numpy as np
 
+from cosim.build import build_all
+from cosim.components import FMUComponent
+from cosim.fmu import FMU
+from cosim.master import Master
+from cosim.scenario import Scenario
+
 ROOT = Path(__file__).resolve().parent.parent
+ARM_TODAY = 18.4   # s: median of 17 runs of arm_cyclic_pdplus at commit 22f393c on a 2-CPU VM (14.7 to 22.3 s)
 
 
-def best(fn, repeat):
-    times = []
+def interleaved(contestants: dict, repeat: int) -> dict:
+    """name -> (median wall time, outputs of every run), the contestants run in turn `repeat` times."""
+    times = {name: [] for name in contestants}
+    outs = {name: [] for name in contestants}
     for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return min(times), out
+        for name, fn in contestants.items():
+            t0 = time.perf_counter()
+            outs[name].append(fn())
+            times[name].append(time.perf_counter() - t0)
+    return {name: (statistics.median(times[name]), outs[name]) for name in contestants}
+
+
+def compile_step_host(tmp: Path) -> Path:
+    exe = tmp / "step_host"
+    headers = Path(fmpy.__file__).parent / "c-code"
+    subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-I", str(headers),
+                    str(ROOT / "benchmarks" / "step_host.c"), "-o", str(exe), "-ldl"], check=True)
+    return exe
+
+
+def run_step_host(cmd: list[str]) -> dict:
+    """{"steps": N, "us_per_step": x, vr: final value, ...} from step_host's output."""
+    out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
+    return {k if not k.isdigit() else int(k): float(v) for k, v in (line.split() for line in out.splitlines())}
+
+
+def ball_section(repeat: int, stop: float, tmp: Path) -> None:
+    path, step, params = ROOT / "fmus" / "BouncingBall.fmu", 0.01, {"e": 1.0}
+    md = fmpy.read_model_description(str(path))
+    unzipdir = tmp / "BouncingBall"
+    fmpy.extract(str(path), str(unzipdir))
+    outputs = [v for v in md.modelVariables if v.causality == "output" and v.type in ("Real", "Integer")]
+    names = [v.name for v in outputs]
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+
+    comp = FMUComponent("ball", FMU(path), params)
+
+    def master(locate):
+        return lambda: Master({"ball": comp}, [], step, record=[f"ball.{n}" for n in names],
+                              locate_events=locate).run(0.0, stop)
+
+    slave = fmpy.fmi2.FMU2Slave(guid=md.guid, unzipDirectory=str(unzipdir),
+                                modelIdentifier=md.coSimulation.modelIdentifier, instanceName="fmpy")
+    slave.instantiate()
+
+    def fmpy_run():
+        slave.reset()
+        return fmpy.simulate_fmu(str(unzipdir), model_description=md, fmu_instance=slave, start_values=params,
+                                 stop_time=stop, output_interval=step, output=names, terminate=False)
+
+    host = [str(compile_step_host(tmp)), str(unzipdir), md.coSimulation.modelIdentifier, md.guid, repr(stop),
+            repr(step), *(f"{vr[k]}={v!r}" for k, v in params.items()),
+            "real=" + ",".join(str(v.valueReference) for v in outputs if v.type == "Real"),
+            "integer=" + ",".join(str(v.valueReference) for v in outputs if v.type == "Integer")]
+    runs = interleaved({"fmpy": fmpy_run, "fixed": master(False), "located": master(True),
+                        "host": lambda: run_step_host(host)}, repeat)
+    slave.freeInstance()
+    comp.close()
+
+    (t_fmpy, [*_, r_fmpy]), (t_fixed, [*_, fixed]), (t_loc, [*_, loc]) = runs["fmpy"], runs["fixed"], runs["located"]
+    hosts = runs["host"][1]
+    c = hosts[-1]
+    us = {"fmpy": 1e6 * t_fmpy / (len(r_fmpy) - 1), "fixed": 1e6 * t_fixed / fixed.steps,
+          "located": 1e6 * t_loc / loc.steps, "host": statistics.median(h["us_per_step"] for h in hosts)}
+    last = np.searchsorted(fixed.time, r_fmpy["time"], side="right") - 1   # the master's (post-event) sample there
+    h_fmpy = np.max(np.abs(r_fmpy["h"] - fixed["ball.h"][last]))
+    c_diff = max(abs(c[vr[n]] - fixed[f"ball.{n}"][-1]) for n in names)
+    print(f"1. BouncingBall, e = 1, {stop:g} s on a {step:g} s grid, {len(names)} Real and Integer outputs read "
+          f"after every step; median of {repeat} interleaved runs")
+    print(f"   {'contestant':30s} {'steps':>6s} {'median [s]':>10s} {'us/step':>8s}  agreement")
+    rows = [("fmpy.simulate_fmu", len(r_fmpy) - 1, t_fmpy, us["fmpy"],
+             f"max |h - master fixed's| = {h_fmpy:.1e} at its {len(r_fmpy)} sample times"),
+            ("master, fixed grid", fixed.steps, t_fixed, us["fixed"],
+             f"{fixed['ball.impacts'][-1]:.0f} impacts, {len(fixed.events)} events, {fixed.rollbacks} rollbacks"),
+            ("master, events located", loc.steps, t_loc, us["located"],
+             f"{loc['ball.impacts'][-1]:.0f} impacts, {len(loc.events)} events, {loc.rollbacks} rollbacks, "
+             f"|h(stop) - fixed's| = {abs(loc['ball.h'][-1] - fixed['ball.h'][-1]):.1e}"),
+            ("C host (step_host.c), loop", int(c["steps"]), us["host"] * c["steps"] * 1e-6, us["host"],
+             f"{c[vr['impacts']]:.0f} impacts, max |final output - master fixed's| = {c_diff:.1e}")]
+    for name, n, t, u, agreement in rows:
+        print(f"   {name:30s} {n:6d} {t:10.3f} {u:8.2f}  {agreement}")
+    print(f"   master / fmpy.simulate_fmu per step: {us['fixed'] / us['fmpy']:.2f} (target <= 0.33)")
+    print(f"   located / fixed-grid run:            {t_loc / t_fixed:.2f} (target <= 1.2)")
+    print(f"   master / C host per step:            {us['fixed'] / us['host']:.1f} "
+          f"(no target: the C host is the floor)")
+
+
+def scenario_section(repeat: int) -> None:
+    arm = Scenario(ROOT / "scenarios" / "arm_cyclic_pdplus.toml")
+    pentagon = ROOT / "scenarios" / "billiard_pentagon.toml"
+    runs = {"arm_cyclic_pdplus": (arm, "arm.impacts"),
+            "billiard_pentagon, located": (Scenario(pentagon), "plant.impacts"),
+            "billiard_pentagon, fixed grid": (Scenario(pentagon, locate_events=False), "plant.impacts")}
+    times = interleaved({name: sc.run for name, (sc, _) in runs.items()}, repeat)
+    print(f"\n2. Scenario(path).run(), median of {repeat} interleaved runs")
+    print(f"   {'scenario':30s} {'steps':>6s} {'rollbacks':>9s} {'events':>6s} {'impacts':>7s} {'checks':>6s} "
+          f"{'median [s]':>10s}")
+    for name, (sc, impacts) in runs.items():
+        t, [*_, r] = times[name]
+        checks = sc.evaluate(r)
+        checks = f"{sum(c.passed for c in checks)}/{len(checks)}"
+        print(f"   {name:30s} {r.steps:6d} {r.rollbacks:9d} {len(r.events):6d} {r[impacts][-1]:7.0f} {checks:>6s} "
+              f"{t:10.3f}")
+    t_arm = times["arm_cyclic_pdplus"][0]
+    print(f"   arm_cyclic_pdplus wall time: {t_arm:.2f} s = {t_arm / ARM_TODAY:.2f} x its {ARM_TODAY:g} s at 22f393c "
+          f"(target <= 0.5)")
+    print(f"   billiard_pentagon located / fixed-grid run: "
+          f"{times['billiard_pentagon, located'][0] / times['billiard_pentagon, fixed grid'][0]:.2f} (target <= 1.2)")
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, help="runs of each contestant (default 5, 1 with --quick)")
+    ap.add_argument("--quick", action="store_true", help="20 s of ball instead of 200 s, one run of each")
     args = ap.parse_args()
-
-    from cosim.build import build_all
-    from cosim.components import FMUComponent
-    from cosim.fmu import FMU
-    from cosim.master import Master
-    from cosim.scenario import Scenario
-
+    repeat = args.repeat or (1 if args.quick else 5)
     build_all(log=None)
-    path = ROOT / "fmus" / "BouncingBall.fmu"
-    stop, step = 200.0, 0.01          # 20 000 steps; e = 1 keeps it bouncing (an event every 0.9 s)
-    params = {"e": 1.0}
-
-    ball = FMU(path)
-    comp = FMUComponent("ball", ball, params)
-    outputs = [v.name for v in ball.md.modelVariables if v.causality == "output"]
-
-    def run_master(locate):
-        m = Master({"ball": comp}, [], step, record=[f"ball.{n}" for n in outputs], locate_events=locate)
-        return m.run(0.0, stop)
-
-    md = ball.md
-    fmpy_slave = fmpy.fmi2.FMU2Slave(guid=md.guid, unzipDirectory=str(ball.unzipdir),
-                                     modelIdentifier=md.coSimulation.modelIdentifier, instanceName="fmpy")
-    fmpy_slave.instantiate()
-
-    def run_fmpy():
-        fmpy_slave.reset()
-        return fmpy.simulate_fmu(str(ball.unzipdir), model_description=md, fmu_instance=fmpy_slave,
-                                 start_values=params, stop_time=stop, output_interval=step, output=outputs,
-                                 terminate=False)
-
-    t_fmpy, res_fmpy = best(run_fmpy, args.repeat)
-    t_grid, res_grid = best(lambda: run_master(False), args.repeat)
-    t_loc, res_loc = best(lambda: run_master(True), args.repeat)
-    n_fmpy = len(res_fmpy) - 1
-    print(f"1. one FMU, {stop:g} s on a {step:g} s grid, all {len(outputs)} outputs recorded (best of {args.repeat})")
-    print(f"   {'driver':34s} {'steps':>7s} {'wall [s]':>9s} {'us/step':>8s} {'ratio':>6s}")
-    rows = [("fmpy.simulate_fmu", n_fmpy, t_fmpy),
-            ("cosim master, fixed grid", res_grid.steps, t_grid),
-            ("cosim master, events located", res_loc.steps, t_loc)]
-    for name, n, t in rows:
-        print(f"   {name:34s} {n:7d} {t:9.3f} {1e6 * t / n:8.1f} {t / n / (t_fmpy / n_fmpy):6.2f}")
-    print(f"   per-step ratio master / fmpy: {t_grid / res_grid.steps / (t_fmpy / n_fmpy):.2f} (fixed grid), "
-          f"{t_loc / res_loc.steps / (t_fmpy / n_fmpy):.2f} (events located: {res_loc.rollbacks} rollbacks; "
-          f"target <= 1.5)")
-    h_fmpy = res_fmpy["h"][-1]
-    print(f"   same end state: |h_master - h_fmpy| = {abs(res_grid['ball.h'][-1] - h_fmpy):.1e} (fixed grid)")
-    fmpy_slave.freeInstance()
-    comp.close()
-
-    print("\n2. scenarios/billiard_pentagon.toml (menini-tornambe Fig. 2), event location on and off")
-    print(f"   {'step':>6s} {'location':>9s} {'steps':>7s} {'rollbacks':>9s} {'wall [s]':>9s} {'max error t>=6':>15s}")
-    for h in (1e-3, 1e-2):
-        for locate in (True, False):
-            sc = Scenario(ROOT / "scenarios" / "billiard_pentagon.toml", locate_events=locate)
-            sc.step = h
-            pool = {}
-            sc.run(pool)                                   # warm-up: extraction and instantiation
-            t, r = best(lambda: sc.run(pool), args.repeat)
-            after = (r.time >= 6.0) & (r.side != -1)
-            err = np.max(r["controller.error"][after])
-            print(f"   {h:6g} {'on' if locate else 'off':>9s} {r.steps:7d} {r.rollbacks:9d} {t:9.3f} {err:15.2e}")
-            for f in pool.values():
-                f.close()
+    with tempfile.TemporaryDirectory(prefix="bench_master-") as tmp:
+        ball_section(repeat, 20.0 if args.quick else 200.0, Path(tmp))
+    scenario_section(repeat)
 
 
 if __name__ == "__main__":

@@ -23,6 +23,8 @@ import math
 
 import numpy as np
 
+from cosim.contract import EventKind
+
 from arm_pdplus import ArmPDPlus
 from arm_supervisor import PhaseLog, a5
 
@@ -62,7 +64,7 @@ class ArmCorner(PhaseLog, ArmPDPlus):
         return self.tau0 if self.phase == 0 and self.tau0 > t else math.inf
 
     def event(self, t, events, u):
-        kinds = {kind for _, kind in events}
+        kinds = {e.kind for e in events}
         if self.phase == 0 and t >= self.tau0:
             self.V0 = self.lyapunov(t, u)
             self.depth = self.alpha * math.sqrt(self.V0)
@@ -72,14 +74,14 @@ class ArmCorner(PhaseLog, ArmPDPlus):
             else:
                 self.T = np.array([0.0, self.x_w + self.depth])          # target A: alpha_1 = 0
             self._switch(1, t)
-        if self.phase == 1 and "impact" in kinds:
+        if self.phase == 1 and EventKind.IMPACT in kinds:
             self._switch(2, t)
         q = self.task(u)[0]
         on_ground, on_wall = abs(q[0]) < self.GAP_TOL, abs(u["gap_wall"]) < self.GAP_TOL
-        if self.phase in (1, 2) and self.strategy == 1.0 and "contact closed" in kinds and on_wall and not on_ground:
+        if self.phase in (1, 2) and self.strategy == 1.0 and EventKind.CLOSED in kinds and on_wall and not on_ground:
             self.T = np.array([-self.depth, self.x_w])                   # target B: alpha_2 = 0
             self._switch(3, t)
-        if self.phase in (2, 3) and "contact closed" in kinds and on_ground and on_wall:
+        if self.phase in (2, 3) and EventKind.CLOSED in kinds and on_ground and on_wall:
             self._switch(4, t)
 
     def more_outputs(self, t, law):

@@ -51,6 +51,8 @@ import math
 
 import numpy as np
 
+from cosim.contract import EventKind
+
 from arm_pdplus import ArmPDPlus
 
 
@@ -204,7 +206,7 @@ class ArmSupervisor(PhaseLog, ArmPDPlus):
         self.descent = (t, float(self.transition_path(t)[0][0]), self.c_hat - self.depth)
 
     def event(self, t, events, u):
-        kinds = {kind for _, kind in events}
+        kinds = {e.kind for e in events}
         if self.phase == 4 and t >= self.t_d + self.rejoin:
             self.k += 1
             while self.tau0_k() < t:        # a cycle that ran late skips the transitions it missed
@@ -222,17 +224,17 @@ class ArmSupervisor(PhaseLog, ArmPDPlus):
             self.t0 = self.t_inf = self.t_d = math.nan
             self.adjusted_k = 0
             self._switch(1, t)
-        if self.phase == 1 and "impact" not in kinds and "contact closed" not in kinds and t >= self._next_check():
+        if self.phase == 1 and EventKind.IMPACT not in kinds and EventKind.CLOSED not in kinds and t >= self._next_check():
             self._adjust(t)
-        if self.phase == 1 and ("impact" in kinds or "contact closed" in kinds):
+        if self.phase == 1 and (EventKind.IMPACT in kinds or EventKind.CLOSED in kinds):
             self.t0 = t            # a tangential landing closes the contact without an impact
             self.x_star = float(self.transition_path(t)[0][1])
             self._switch(2, t)
-        if self.phase == 2 and "contact closed" in kinds:
+        if self.phase == 2 and EventKind.CLOSED in kinds:
             self.t_inf = t
             self.constrained = 1.0
             self._switch(3, t)
-        if self.phase == 3 and "detachment" in kinds:
+        if self.phase == 3 and EventKind.DETACHED in kinds:
             self.t_d = t
             q, _, Mt, *_ = self.task(u)
             need = max(0.0, -self._Minv11(Mt) * (1 + self.K_f) * self.desired_force(t))

@@ -20,6 +20,7 @@ import numpy as np
 
 from cosim import analysis
 from cosim.block import Block
+from cosim.contract import EventKind
 
 
 class BacklashSteer(Block):
@@ -109,10 +110,10 @@ class BacklashSteer(Block):
         return min(later) if later else np.inf
 
     def event(self, t, events, u):
-        kinds = {kind for _, kind in events}
-        if "impact" in kinds and self.todo:
+        kinds = {e.kind for e in events}
+        if EventKind.IMPACT in kinds and self.todo:
             self.todo.pop(0)
             if not self.todo:
                 self.k += 1
-        if kinds & {"start", "impact"}:
+        if kinds & {EventKind.START, EventKind.IMPACT}:
             self._plan(t, u)

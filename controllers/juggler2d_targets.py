@@ -24,6 +24,7 @@ from scipy.optimize import brentq
 
 from cosim import analysis
 from cosim.block import Block
+from cosim.contract import EventKind
 
 
 def cubic(theta0, omega0, theta1, omega1, d):
@@ -112,8 +113,8 @@ class Juggler2DTargets(Block):
         return None if self.plan is None else {"u1": self.I2 * 6 * self.plan[2][3]}
 
     def event(self, t, events, u):
-        kinds = {kind for _, kind in events}
-        if "impact" in kinds:
+        kinds = {e.kind for e in events}
+        if EventKind.IMPACT in kinds:
             self.n += 1
-        if kinds & {"start", "impact"}:
+        if kinds & {EventKind.START, EventKind.IMPACT}:
             self._plan(t, u)

@@ -29,6 +29,7 @@ import math
 import random
 
 from cosim.block import Block
+from cosim.contract import EventKind
 
 
 def deadbeat_plan(y, v1, v2, m1, m2, g, e, y_d, yd_d, gamma0):
@@ -87,7 +88,7 @@ class DeadBeat1D(Block):
         return None if self.plan is None else {"u": self.m2 * self.plan[5]}
 
     def event(self, t, events, u):
-        if any(kind in ("start", "impact") for _, kind in events):
+        if any(e.kind in (EventKind.START, EventKind.IMPACT) for e in events):
             self._plan(t, u)
 
     def get_state(self):

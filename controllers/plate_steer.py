@@ -16,6 +16,7 @@ import numpy as np
 
 from cosim import analysis
 from cosim.block import Block
+from cosim.contract import EventKind
 
 
 class PlateSteer(Block):
@@ -91,5 +92,5 @@ class PlateSteer(Block):
         return min(ends) if ends else math.inf
 
     def event(self, t, events, u):
-        if any(kind == "start" for _, kind in events):
+        if any(e.kind == EventKind.START for e in events):
             self._plan(t, u)

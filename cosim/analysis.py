@@ -22,6 +22,8 @@ import math
 import control
 import numpy as np
 
+from .contract import MAX_CONTACTS
+
 
 def restitution_matrix(M, grad_h, e: float) -> np.ndarray:
     """E with q'+ = E q'- for an impact on the face with gradient grad_h (Newton's law)."""
@@ -114,7 +116,7 @@ def juggler1d_map(v1_pre, v2_pre, m1, m2, e):
 _LEMKE = None
 
 
-LCP_MAX = 16                                   # KMAX of the C kernel
+LCP_MAX = MAX_CONTACTS                         # KMAX of the C kernel
 
 
 def lcp(Mat, q) -> tuple[np.ndarray, np.ndarray]:

@@ -14,14 +14,19 @@ A block declares its ports and parameters as class attributes and implements ``o
 
 Optional methods: ``start(t)`` (after the parameters are set), ``advance(t, h, u)`` (internal
 state over a communication step), ``next_event(t)`` (the next time event after t),
-``event(t, events, u)`` (called at every event point with the (component, kind) events there and
-the inputs after them, i.e. the plant's post-event state; at the start time with
-("master", "start"), once the other components' initial outputs are known),
+``event(t, events, u)`` (called at every event point with the events there, a list of
+:class:`cosim.contract.Event` ``(t, component, kind, contact)`` to compare with
+:class:`cosim.contract.EventKind`, and the inputs after them, i.e. the plant's post-event state;
+at the start time with ``EventKind.START`` from the component "master", once the other
+components' initial outputs are known),
 ``output_derivative(t, u)`` (d/dt of the outputs over the coming step, for consumers that accept
 input derivatives).
 
 A block's state changes in ``advance`` and ``event`` only; ``output`` computes, it does not
-change anything. State for rollback is a deep copy of the instance's attributes (taken only if
+change anything, and the master calls it once per communication point: an input that is not in
+``feedthrough`` (a sampled one) set at a point acts on the outputs from the next point on. What
+a block raises, and a NaN it returns into a connection, stops the run with a
+:class:`cosim.errors.SimulationError` naming the block, the time and the connection. State for rollback is a deep copy of the instance's attributes (taken only if
 the block has an ``advance``) unless ``get_state``/``set_state`` are overridden.
 """
 from __future__ import annotations

@@ -25,6 +25,7 @@ from xml.sax.saxutils import quoteattr
 
 import fmpy
 
+from . import contract
 from .spec import Spec, load_spec
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -83,7 +84,8 @@ def sources_of(model_dir: Path, kind: str) -> list[Path]:
 
 def compute_guid(spec_path: Path, sources: list[Path]) -> str:
     h = hashlib.sha256()
-    generator = [Path(__file__).read_bytes(), (Path(__file__).parent / "spec.py").read_bytes()]
+    generator = [Path(__file__).read_bytes(), *(Path(contract.__file__).with_name(f).read_bytes()
+                                                 for f in ("spec.py", "contract.py"))]
     for part in [GENERATOR_VERSION, " ".join(CFLAGS + LIBS), spec_path.read_bytes(), *generator] + [
             p.name.encode() + p.read_bytes() for p in sources]:
         h.update(part if isinstance(part, bytes) else part.encode())
@@ -120,11 +122,7 @@ def generate_header(spec: Spec, guid: str) -> str:
         return "\n".join(lines)
     lines += ["", f"#define HAS_PLANT_OUTPUTS {1 if spec.plant_outputs else 0}",
               f"#define HAS_PLANT_CHECK {1 if spec.plant_check else 0}"]
-    lines += ["", "/* variables the kernel reads and writes */",
-              "#define R_RTOL V_rtol", "#define R_ATOL V_atol", "#define R_GAP_TOL V_gap_tol",
-              "#define R_ZENO_GAP V_zeno_gap", "#define R_T_EVENT V_t_event", "#define R_T_STEP_EVENT V_t_step_event",
-              "#define Z_IMPACTS Z_impacts", "#define Z_EVENT_KIND Z_event_kind", "#define Z_STEP_EVENTS Z_step_events",
-              '#define START_VALUE_NAMES "' + ", ".join(c["q"] + "0, " + c["v"] + "0" for c in spec.coordinates) + '"',
+    lines += ["", '#define START_VALUE_NAMES "' + ", ".join(c["q"] + "0, " + c["v"] + "0" for c in spec.coordinates) + '"',
               ""]
     for arr in ("IDX_INPUT", "IDX_Q", "IDX_V", "IDX_Q0", "IDX_V0", "IDX_VPRE", "IDX_GAP", "IDX_LAMBDA", "IDX_IMPULSE", "IDX_E", "IDX_CLOSED"):
         size = {"IDX_INPUT": "NU > 0 ? NU : 1"}.get(arr, "NQ" if arr[4] in "QV" else "NC")
@@ -218,8 +216,10 @@ def generate_model_description(spec: Spec, guid: str, source_files: list[str]) -
             '    <Category name="logCalls" description="every FMI call"/>',
             '  </LogCategories>',
             '  <DefaultExperiment' + _attr("startTime", exp.get("start", 0.0)) + _attr("stopTime", exp.get("stop"))
-            + _attr("stepSize", exp.get("step")) + '/>',
-            '  <ModelVariables>']
+            + _attr("stepSize", exp.get("step")) + '/>']
+    if spec.contacts:
+        out += contract.contacts_annotation([c["name"] for c in spec.contacts])
+    out += ['  <ModelVariables>']
     for x in spec.variables:
         initial = {"parameter": "exact", "input": None, "output": "calculated"}[x.causality]
         out.append(f'    <ScalarVariable{_attr("name", x.name)}{_attr("valueReference", x.vr)}'
@@ -281,6 +281,7 @@ def build_model(model_dir: Path, out_dir: Path, build_root: Path | None = None, 
     for h in FMI_HEADERS:
         shutil.copy2(fmpy_c / h, src / h)
     (src / "model_spec.h").write_text(generate_header(spec, guid))
+    (src / "contract.h").write_text(contract.c_header())
     (src / "model_spec.c").write_text(generate_tables(spec, guid))
     c_files = sorted(p.name for p in src.glob("*.c"))
     (stage / "modelDescription.xml").write_text(generate_model_description(spec, guid, c_files))
@@ -318,12 +319,16 @@ def linalg_library(out_dir: Path | None = None) -> Path:
     src = COMMON / "linalg.c"
     out_dir = out_dir or ROOT / "build"
     out_dir.mkdir(parents=True, exist_ok=True)
-    digest = hashlib.sha256(src.read_bytes() + (COMMON / "linalg.h").read_bytes()).hexdigest()[:12]
+    header = contract.c_header()
+    digest = hashlib.sha256(src.read_bytes() + (COMMON / "linalg.h").read_bytes() + header.encode()).hexdigest()[:12]
     lib = out_dir / f"libcosim_linalg_{digest}.so"
     if not lib.exists():
         tmp = lib.with_suffix(".tmp")
+        include = out_dir / f"contract_{digest}"
+        include.mkdir(exist_ok=True)
+        (include / "contract.h").write_text(header)
         cmd = ["cc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-fPIC", "-shared", "-I", str(COMMON),
-               str(src), "-o", str(tmp), "-lm"]
+               "-I", str(include), str(src), "-o", str(tmp), "-lm"]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             raise BuildError(f"linalg.c: the C compiler failed:\n{proc.stderr.strip()}")

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from .build import FMU_DIR, ROOT, BuildError, build_all, find_fmu
 from .fmu import FMU, FMUError
-from .master import ConfigError
+from .errors import ConfigError, SimulationError
 from .scenario import Scenario, ScenarioError
 from .spec import SpecError
 
@@ -231,7 +231,7 @@ def cmd_demo(args) -> int:
         if path.stem not in product:
             continue
         s = run_default(path, out)
-        ev = f"{s['last_event'][1]} at {s['last_event'][0]:.12g} s" if s["last_event"] else "-"
+        ev = str(s["last_event"]) if s["last_event"] else "-"
         lines.append(f"| {s['model']} | {s['stop']} | {s['step']} | {s['wall_s']:.3f} | {s['steps']} | "
                      f"{s['rollbacks']} | {s['impacts']} | {s['events']} | {ev} |")
     lines += ["", "## Flagship scenarios", ""]
@@ -305,6 +305,9 @@ def main(argv: list[str] | None = None) -> int:
         msg = err.args[0] if isinstance(err, KeyError) and err.args else err
         print(f"cosim: {msg}", file=sys.stderr)
         return 2
+    except SimulationError as err:      # the input was valid, the run failed
+        print(f"cosim: {err}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

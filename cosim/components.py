@@ -1,30 +1,35 @@
-"""Components behind one interface for the master: an FMU (:class:`FMUComponent`) or a Python
-block (:class:`BlockComponent`).
+"""Components behind one interface for the master (:class:`Component`): our plant FMUs, foreign
+FMUs and controller FMUs (:class:`FMUComponent`), and Python blocks (:class:`BlockComponent`).
 
-Each component has named inputs and outputs, steps from t to t + h with its inputs held (or
-extrapolated by their derivatives), saves and restores its state for rollback, announces its next
-time event, and says whether an event happened inside its last step and when:
+A component has named inputs and outputs, steps from t to t + h with its inputs held (or
+extrapolated by their derivatives), saves and restores owned snapshots of its state for rollback,
+announces its next time event, and reports what happened in a step as a :class:`StepReport` of
+typed events (:class:`cosim.contract.Event`):
 
-- our plant FMUs export it (``step_events``, ``t_step_event``, ``event_kind``);
+- our plant FMUs report every event of their kernel (the outputs of :mod:`cosim.contract`);
 - for a foreign FMU the scenario declares indicator outputs; a sign change over a step is
   bracketed by bisection with rollback to the declared tolerance (such an FMU shows only its
   communication points: a sign change that reverts within one step is not seen);
 - a block has no state events of its own; its time events come from ``next_event``.
+
+The FMU calls go straight through ctypes into buffers allocated once: this is the master's hot
+path, and fmpy's wrappers cost more than the kernel's step.
 """
 from __future__ import annotations
 
+import abc
 import math
 from ctypes import byref
 from dataclasses import dataclass
+from typing import Callable
 
-from fmpy.fmi2 import fmi2Boolean, fmi2FMUstate, fmi2Integer, fmi2Real, fmi2ValueReference
+from fmpy.fmi2 import fmi2Boolean, fmi2FMUstate, fmi2Integer, fmi2Real, fmi2True, fmi2ValueReference
 
+from . import contract
 from .block import Block
-from .errors import ConfigError
+from .contract import Event, EventKind
+from .errors import ConfigError, SimulationError
 from .fmu import FMU, FMUError
-
-EVENT_KINDS = {1: "impact", 2: "contact closed", 3: "detachment"}
-NATIVE_EVENT_OUTPUTS = ("step_events", "t_step_event", "event_kind", "t_event")
 
 
 @dataclass
@@ -35,7 +40,89 @@ class Port:
     type: str = "Real"
 
 
-class FMUComponent:
+@dataclass(frozen=True, slots=True)
+class StepReport:
+    """What a component saw in its last step from t0 to t1: the events at t0 (new inputs that
+    changed it at once), and the events after t0 that it knows of, in time order (those within
+    the master's tolerance of t1 are at the step's end, the others inside it). ``unreported``
+    counts the events between the first and the last of them that the component only counted."""
+    at_start: tuple[Event, ...] = ()
+    later: tuple[Event, ...] = ()
+    unreported: int = 0
+
+    @property
+    def t_first(self) -> float:
+        """Time of the first event after the step's start, +inf if none."""
+        return self.later[0].t if self.later else math.inf
+
+
+QUIET = StepReport()
+
+
+class Component(abc.ABC):
+    """What the master needs of a component. ``inputs``/``outputs`` map names to :class:`Port`."""
+    name: str
+    inputs: dict[str, Port]
+    outputs: dict[str, Port]
+    can_interpolate_inputs: bool = False     # takes input derivatives over a step
+    provides_derivatives: bool = False       # gives output derivatives
+    reacts: bool = False                     # reacts to events (a block with an event method)
+    held_outputs: bool = False               # outputs held between communication points (a block)
+    locating: bool = True                    # the master locates its events
+    bracket_steps: int = 0                   # extra steps spent bracketing crossings
+
+    @abc.abstractmethod
+    def initialize(self, start_time: float, stop_time: float | None = None) -> None: ...
+
+    def resume(self) -> None:
+        """Takes the component as it is now (after initialize, or as a caller left it)."""
+
+    @abc.abstractmethod
+    def feedthrough(self, output: str) -> set[str] | frozenset[str]:
+        """The inputs this output depends on at the same instant."""
+
+    @abc.abstractmethod
+    def writer(self, names: list[str], with_derivatives: bool) -> Callable[[list, list | None], None]:
+        """A function setting the inputs `names` (and their first derivatives, if asked)."""
+
+    @abc.abstractmethod
+    def reader(self, names: list[str]) -> Callable[[], list]:
+        """A function returning the current values of the variables `names`."""
+
+    def get(self, name: str) -> float:
+        return self.reader([name])()[0]
+
+    def output_derivative(self, name: str) -> float | None:
+        return None
+
+    @abc.abstractmethod
+    def step(self, t: float, h: float) -> StepReport: ...
+
+    @abc.abstractmethod
+    def get_state(self):
+        """A snapshot the caller owns until it gives it to free_state."""
+
+    @abc.abstractmethod
+    def set_state(self, state) -> None: ...
+
+    def free_state(self, state) -> None:
+        pass
+
+    def next_time_event(self, t: float) -> float:
+        """The next time event after t (+inf if none)."""
+        return math.inf
+
+    def on_event(self, t: float, events: list[Event]) -> None:
+        pass
+
+    def release(self) -> None:
+        """Frees what the run held; the component can be run again."""
+
+    def close(self) -> None:
+        self.release()
+
+
+class FMUComponent(Component):
     def __init__(self, name: str, fmu: FMU, parameters: dict | None = None, indicators: dict | None = None,
                  indicator_tol: float = 1e-10):
         self.name, self.fmu = name, fmu
@@ -45,7 +132,6 @@ class FMUComponent:
                        for v in md.modelVariables if v.causality == "input"}
         self.outputs = {v.name: Port(v.name, getattr(v, "unit", None), None, v.type)
                         for v in md.modelVariables if v.causality == "output"}
-        self.native_events = all(n in self.outputs for n in NATIVE_EVENT_OUTPUTS)
         self.has_time_events = "next_event_time" in self.outputs
         self.can_interpolate_inputs = bool(md.coSimulation.canInterpolateInputs)
         self.provides_derivatives = (md.coSimulation.maxOutputDerivativeOrder or 0) >= 1
@@ -56,14 +142,18 @@ class FMUComponent:
         self._feedthrough = _fmu_feedthrough(md)
         self._vr = {v.name: v.valueReference for v in md.modelVariables}
         self._types = {v.name: v.type for v in md.modelVariables}
-        self._readers: dict[tuple, object] = {}
+        self._readers: dict[tuple, Callable] = {}
+        self._pool: list = []                     # freed state buffers, reused by get_state
         self.bracket_steps = 0
-        self._rollback = fmi2FMUstate()   # one state buffer, overwritten at every step (FMI 2.0 2.1.8)
-        self._events = None
-        self._crossing = None
+        self.native_events = all(n in self.outputs for n in contract.EVENT_OUTPUT_NAMES)
         if self.native_events:
-            self._read_events = self.reader(["step_events", "t_step_event", "event_kind", "t_event", "impacts"])
-        self._impacts_seen = 0
+            self._contacts = contract.read_contacts(fmu.unzipdir / "modelDescription.xml")
+            self._count = self.reader(["step_events"])
+            masks = [(w, k.kind, contract.mask_output(w, k)) for w in contract.WHEN for k in contract.KERNEL_KINDS]
+            self._masks = [(w, kind) for w, kind, _ in masks]
+            self._read_masks = self.reader([n for _, _, n in masks])
+            self._read_times = self.reader(["t_step_event", "t_event"])
+        self._ind_before = None     # indicator values at the start of the next step (None: read them)
 
     # -- set-up and values
     def initialize(self, start_time: float, stop_time: float | None = None) -> None:
@@ -71,29 +161,34 @@ class FMUComponent:
         self.resume()
 
     def resume(self) -> None:
-        """Takes the FMU as it is now (after initialize, or as a caller left it)."""
-        self._events = None
-        self._impacts_seen = self._event_outputs()[4] if self.native_events else 0
+        self._ind_before = None
 
     def feedthrough(self, output: str) -> set[str]:
         return self._feedthrough.get(output, set(self.inputs))
 
-    def set_inputs(self, names: list[str], values: list[float], derivatives: list | None = None) -> None:
-        """Values (and first derivatives, for an FMU that interpolates its inputs) at this point."""
-        vrs = [self._vr[n] for n in names]
-        self.fmu._call(self.fmu.slave.setReal, vrs, [float(v) for v in values])
-        if derivatives is not None and self.can_interpolate_inputs:
-            pairs = [(vr, d) for vr, d in zip(vrs, derivatives) if d is not None]
-            if pairs:
-                self.fmu._call(self.fmu.slave.setRealInputDerivatives, [p[0] for p in pairs], [1] * len(pairs),
-                               [p[1] for p in pairs])
+    def _failed(self, fn: str) -> FMUError:
+        return FMUError(f"{self.fmu.name}: {fn} failed: {'; '.join(self.fmu.messages[-3:]) or '(the FMU logged nothing)'}")
 
-    def inputs_value(self, name: str) -> float:
-        return self.get(name)
+    def writer(self, names: list[str], with_derivatives: bool):
+        slave = self.fmu.slave
+        comp, n = slave.component, len(names)
+        vrs = (fmi2ValueReference * n)(*[self._vr[x] for x in names])
+        values, derivs, orders = (fmi2Real * n)(), (fmi2Real * n)(), (fmi2Integer * n)(*[1] * n)
+        set_real, set_derivs = slave.dll.fmi2SetReal, slave.dll.fmi2SetRealInputDerivatives
+        with_derivatives = with_derivatives and self.can_interpolate_inputs
+
+        def write(vals, ds=None):
+            values[:] = vals
+            if set_real(comp, vrs, n, values) > 1:
+                raise self._failed("fmi2SetReal")
+            if with_derivatives and ds is not None:
+                derivs[:] = [0.0 if d is None else d for d in ds]
+                if set_derivs(comp, vrs, n, orders, derivs) > 1:
+                    raise self._failed("fmi2SetRealInputDerivatives")
+        return write
 
     def reader(self, names: list[str]):
-        """A function returning the values of `names`: one FMI call per variable type, into
-        buffers allocated once (this is the master's hot path)."""
+        """One FMI call per variable type, into buffers allocated once."""
         key = tuple(names)
         if key not in self._readers:
             slave = self.fmu.slave
@@ -103,143 +198,151 @@ class FMUComponent:
                 if pos:
                     vrs = (fmi2ValueReference * len(pos))(*[self._vr[names[i]] for i in pos])
                     calls.append((getattr(slave.dll, f"fmi2Get{type_}"), vrs, len(pos), (ctype * len(pos))(), pos))
-            fmu, out = self.fmu, [0.0] * len(names)
+            comp = slave.component
+            if len(calls) == 1 and calls[0][4] == list(range(len(names))):
+                fn, vrs, n, buf, _ = calls[0]
 
-            def read():
-                for fn, vrs, n, buf, pos in calls:
-                    if fn(slave.component, vrs, n, buf) > 1:
-                        raise FMUError(f"{fmu.name}: {fn.__name__} failed: {'; '.join(fmu.messages[-3:])}")
-                    for p, v in zip(pos, buf):
-                        out[p] = v
-                return list(out)
+                def read():
+                    if fn(comp, vrs, n, buf) > 1:
+                        raise self._failed(fn.__name__)
+                    return buf[:]
+            else:
+                out = [0.0] * len(names)
+
+                def read():
+                    for fn, vrs, n, buf, pos in calls:
+                        if fn(comp, vrs, n, buf) > 1:
+                            raise self._failed(fn.__name__)
+                        for p, v in zip(pos, buf):
+                            out[p] = v
+                    return list(out)
             self._readers[key] = read
         return self._readers[key]
-
-    def get(self, name: str) -> float:
-        return self.reader([name])()[0]
 
     def output_derivative(self, name: str) -> float | None:
         if not self.provides_derivatives or self._types[name] != "Real":
             return None
-        return self.fmu.slave.getRealOutputDerivatives([self._vr[name]], [1])[0]
+        return self.fmu._call(self.fmu.slave.getRealOutputDerivatives, [self._vr[name]], [1])[0]
 
     # -- stepping
-    def step(self, t: float, h: float) -> None:
-        self.fmu.step(t, h)
-        self._events = None
+    def _do_step(self, t: float, h: float) -> None:
+        slave = self.fmu.slave
+        self.fmu._fresh = False
+        if slave.dll.fmi2DoStep(slave.component, t, h, fmi2True) != 0:
+            raise self._failed(f"fmi2DoStep from t = {t!r} s over {h!r} s")
+        self.fmu.time = t + h
 
-    def _event_outputs(self):
-        if self._events is None:
-            self._events = self._read_events()
-        return self._events
+    def step(self, t: float, h: float) -> StepReport:
+        if self.native_events:
+            self._do_step(t, h)
+            return self._kernel_report(t) if self._count()[0] else QUIET
+        if not self.indicators:
+            self._do_step(t, h)
+            return QUIET
+        return self._indicator_step(t, h)
+
+    def _kernel_report(self, t0: float) -> StepReport:
+        """The events our kernel reports for the step from t0 (cosim.contract)."""
+        (count,), masks = self._count(), self._read_masks()
+        t_first, t_last = self._read_times()
+        at = {"start": t0, "first": t_first, "last": t_last}
+        found = {w: [] for w in contract.WHEN}
+        for (w, kind), mask in zip(self._masks, masks):
+            found[w] += [Event(at[w], self.name, kind, c) for c in contract.contacts_in(mask, self._contacts)]
+        later = found["first"] + (found["last"] if t_last != t_first and t_last != t0 else [])
+        return StepReport(tuple(found["start"]), tuple(later), count - len(found["start"]) - len(later))
+
+    def _indicator_step(self, t: float, h: float) -> StepReport:
+        """A step of a foreign FMU; a sign change of an indicator is bracketed by bisection with
+        rollback, the inputs held as they were over the step, to indicator_tol."""
+        if self._ind_before is None:
+            self._ind_before = self._indicator_values()
+        before = self._ind_before
+        saved = self.get_state() if self.locating else None
+        try:
+            self._do_step(t, h)
+            after = self._ind_before = self._indicator_values()
+            directions = list(self.indicators.values())
+            crossed = [i for i, d in enumerate(directions) if _crosses(before[i], after[i], d)]
+            if not crossed:
+                return QUIET
+            names = list(self.indicators)
+            if not self.locating:
+                return StepReport(later=tuple(Event(t + h, self.name, EventKind.CROSSING, names[i]) for i in crossed))
+            lo, hi = t, t + h
+            while hi - lo > self.indicator_tol:
+                mid = 0.5 * (lo + hi)
+                self.set_state(saved)
+                self._do_step(t, mid - t)
+                self.bracket_steps += 1
+                now = self._indicator_values()
+                if any(_crosses(before[i], now[i], directions[i]) for i in crossed):
+                    hi = mid
+                else:
+                    lo = mid
+            # back to the end of the whole step: the master decides whether to roll back to hi
+            self.set_state(saved)
+            self._do_step(t, h)
+            self._ind_before = after
+            return StepReport(later=tuple(Event(hi, self.name, EventKind.CROSSING, names[i]) for i in crossed))
+        finally:
+            if saved is not None:
+                self.free_state(saved)
+
+    def _indicator_values(self) -> list[float]:
+        return self.reader(list(self.indicators))()
 
     def get_state(self):
+        """An owned snapshot (fmi2GetFMUstate into a buffer of the pool, or a new one)."""
         slave = self.fmu.slave
-        self.fmu._call(slave.fmi2GetFMUstate, slave.component, byref(self._rollback))
-        return self._rollback, self.fmu.time
+        buf = self._pool.pop() if self._pool else fmi2FMUstate()
+        if slave.dll.fmi2GetFMUstate(slave.component, byref(buf)) != 0:
+            raise self._failed("fmi2GetFMUstate")
+        return buf, self.fmu.time
 
     def set_state(self, state) -> None:
         slave = self.fmu.slave
-        self.fmu._call(slave.fmi2SetFMUstate, slave.component, state[0])
+        if slave.dll.fmi2SetFMUstate(slave.component, state[0]) != 0:
+            raise self._failed("fmi2SetFMUstate")
         self.fmu.time = state[1]
-        self._events = None
+        self._ind_before = None
+
+    def free_state(self, state) -> None:
+        self._pool.append(state[0])
 
     def next_time_event(self, t: float) -> float:
-        """The next time event after t (or at t itself, before the first step)."""
         if not self.has_time_events:
             return math.inf
         te = self.get("next_event_time")
         return te if te > t else math.inf
 
-    def indicator_values(self) -> list[float]:
-        return self.reader(list(self.indicators))() if self.indicators else []
-
-    def event_inside(self, t: float, h: float, saved, before: list[float]) -> float | None:
-        """Time of the first event strictly inside (t, t + h) of the step just taken, or None."""
-        if self.native_events:
-            n, t_first = self._event_outputs()[:2]
-            return t_first if n > 0 and t_first < t + h else None
-        if not self.indicators:
-            return None
-        after = self.indicator_values()
-        crossed = [i for i, d in enumerate(self.indicators.values()) if _crosses(before[i], after[i], d)]
-        if not crossed:
-            return None
-        # bisection on the sign change, with the inputs held as they were over the step
-        lo, hi = t, t + h
-        directions = list(self.indicators.values())
-        while hi - lo > self.indicator_tol:
-            mid = 0.5 * (lo + hi)
-            self.set_state(saved)
-            self.step(t, mid - t)
-            self.bracket_steps += 1
-            now = self.indicator_values()
-            if any(_crosses(before[i], now[i], directions[i]) for i in crossed):
-                hi = mid
-            else:
-                lo = mid
-        # back to the end of the whole step: the master decides whether to roll back to hi
-        self.set_state(saved)
-        self.step(t, h)
-        self._crossing = (hi, [list(self.indicators)[i] for i in crossed])
-        return hi if hi < t + h else None
-
-    def last_event(self) -> tuple[str, float] | None:
-        """Kind and time of the last event inside the last step of a native FMU."""
-        if not self.native_events:
-            return None
-        n, _, kind, t_event, _ = self._event_outputs()
-        return (EVENT_KINDS.get(int(kind), "event"), t_event) if n > 0 else None
-
-    def step_events(self, tol: float) -> list[tuple[str, float, bool]]:
-        """(kind, time, at the end) of the last event our plant FMU processed in the last step.
-        At the end means within `tol` of it: after a rollback to the event, or when the event
-        coincides with a time event there; otherwise it happened earlier in the step (at its
-        start after an input change, or an event the policy does not locate)."""
-        if not self.native_events:
-            # a foreign FMU: the crossing bracketed in the step that ended here, if any
-            found, self._crossing = self._crossing, None
-            if found is None:
-                return []
-            t_cross, names = found
-            at_end = abs(self.fmu.time - t_cross) <= tol + 1e-12 * max(1.0, abs(t_cross))
-            return [(f"crossing of {n}", t_cross, at_end) for n in names]
-        n, _, kind, t_event, impacts = self._event_outputs()
-        new_impacts, self._impacts_seen = impacts - self._impacts_seen, impacts
-        if n == 0:
-            return []
-        at_end = self.fmu.time - t_event <= tol + 1e-12 * max(1.0, abs(t_event))
-        kind = EVENT_KINDS.get(int(kind), "event")
-        # an impact that closes the contact at once (e = 0) ends as "contact closed": both are said
-        found = [("impact", t_event, at_end)] if new_impacts > 0 and kind != "impact" else []
-        return found + [(kind, t_event, at_end)]
-
     def release(self) -> None:
-        """Frees the rollback buffer; the FMU stays open (for reuse from a pool)."""
-        if self._rollback and self.fmu.slave is not None:
-            self.fmu.slave.fmi2FreeFMUstate(self.fmu.slave.component, byref(self._rollback))
-        self._rollback = fmi2FMUstate()
+        """Frees the state buffers; the FMU stays open (for reuse from a pool)."""
+        slave = self.fmu.slave
+        if slave is not None:
+            for buf in self._pool:
+                slave.dll.fmi2FreeFMUstate(slave.component, byref(buf))
+        self._pool = []
 
     def close(self) -> None:
         self.release()
         self.fmu.close()
 
 
-class BlockComponent:
+class BlockComponent(Component):
+    held_outputs = True
+
     def __init__(self, name: str, block: Block):
         self.name, self.block = name, block
+        self.reacts = type(block).event is not Block.event
         units = getattr(block, "units", {})
         self.inputs = {n: Port(n, units.get(n), s) for n, s in block.inputs.items()}
         self.outputs = {n: Port(n, units.get(n)) for n in block.outputs}
-        self.native_events = False
-        self.indicators = {}
-        self.can_interpolate_inputs = False
         self.provides_derivatives = type(block).output_derivative is not Block.output_derivative
         self._advances = type(block).advance is not Block.advance
         self.u = {n: (0.0 if s is None else s) for n, s in block.inputs.items()}
         self.t = 0.0
-        self._out = None
-        self.bracket_steps = 0
+        self._out = None       # the outputs at this point, computed once
         self._through = self._direct_inputs(block)
 
     def _direct_inputs(self, block: Block) -> frozenset[str]:
@@ -252,6 +355,16 @@ class BlockComponent:
             raise ConfigError(f"components.{self.name}: {type(block).__name__}.feedthrough = {through!r} must be True, "
                               f"False or a tuple of its inputs ({', '.join(self.inputs) or 'none'})")
         return frozenset(through)
+
+    def _call(self, method: str, *args):
+        """A method of the block; what it raises stops the run with the block, method and time."""
+        try:
+            return getattr(self.block, method)(*args)
+        except SimulationError:
+            raise
+        except Exception as err:
+            raise SimulationError(f"block '{self.name}' ({type(self.block).__name__}).{method} at t = {self.t:.12g} s "
+                                  f"raised {type(err).__name__}: {err}") from err
 
     def resume(self) -> None:
         self._out = None
@@ -267,75 +380,84 @@ class BlockComponent:
     def feedthrough(self, output: str) -> frozenset[str]:
         return self._through
 
-    def set_inputs(self, names: list[str], values: list[float], derivatives: list | None = None) -> None:
-        for n, v in zip(names, values):
-            self.u[n] = v
-        self._out = None
+    def writer(self, names: list[str], with_derivatives: bool):
+        u, pairs = self.u, list(enumerate(names))
+        # a sampled input acts on the outputs from the next point on: the outputs at this point,
+        # which others may already have received, stay what they are; a direct input that
+        # changes makes them new
+        if not any(n in self._through for n in names):
+            def write(vals, ds=None):
+                for i, n in pairs:
+                    u[n] = vals[i]
+            return write
 
-    def inputs_value(self, name: str) -> float:
+        def write_direct(vals, ds=None):
+            changed = False
+            for i, n in pairs:
+                if u[n] != vals[i]:
+                    u[n] = vals[i]
+                    changed = True
+            if changed:
+                self._out = None
+        return write_direct
+
+    def input_value(self, name: str) -> float:
         return self.u[name]
 
     def _outputs(self) -> dict:
         if self._out is None:
-            out = self.block.output(self.t, self.u)
+            out = self._call("output", self.t, self.u)
             missing = [n for n in self.outputs if n not in out]
             if missing:
-                raise KeyError(f"block '{self.name}' ({type(self.block).__name__}).output returned no {', '.join(missing)}")
+                raise SimulationError(f"block '{self.name}' ({type(self.block).__name__}).output at t = {self.t:.12g} s "
+                                      f"returned no {', '.join(missing)}")
             self._out = out
         return self._out
 
     def reader(self, names: list[str]):
-        return lambda: [self._outputs()[n] for n in names]
-
-    def get(self, name: str) -> float:
-        return self._outputs()[name]
+        outs = [n for n in names if n in self.outputs]
+        u = self.u
+        if len(outs) < len(names):      # inputs too (a record)
+            def read():
+                out = self._outputs() if outs else {}
+                return [out[n] if n in out else u[n] for n in names]
+            return read
+        def read():
+            out = self._outputs()
+            return [out[n] for n in names]
+        return read
 
     def output_derivative(self, name: str) -> float | None:
-        d = self.block.output_derivative(self.t, self.u)
+        d = self._call("output_derivative", self.t, self.u)
         return None if d is None else d.get(name)
 
-    def step(self, t: float, h: float) -> None:
-        self.block.advance(t, h, self.u)
+    def step(self, t: float, h: float) -> StepReport:
+        if self._advances:
+            self._call("advance", t, h, self.u)
         self.t = t + h
         self._out = None
+        return QUIET
 
     def get_state(self):
         # a block changes its own state only in advance() and event(); event() runs after the
         # master's decision to roll back, so a block without advance() needs only (t, u)
         inner = self.block.get_state() if self._advances else None
-        return inner, self.t, dict(self.u)
+        return inner, self.t, dict(self.u), self._out
 
     def set_state(self, state) -> None:
         if self._advances:
             self.block.set_state(state[0])
-        self.t, self.u = state[1], dict(state[2])
-        self._out = None
+        self.t, self._out = state[1], state[3]
+        self.u.clear()
+        self.u.update(state[2])
 
     def next_time_event(self, t: float) -> float:
-        te = self.block.next_event(t)
+        te = self._call("next_event", t)
         return te if te > t else math.inf
 
-    def indicator_values(self) -> list[float]:
-        return []
-
-    def event_inside(self, t, h, saved, before) -> float | None:
-        return None
-
-    def step_events(self, tol: float) -> list[tuple[str, float, bool]]:
-        return []
-
-    def last_event(self):
-        return None
-
-    def release(self) -> None:
-        pass
-
-    def on_event(self, t: float, events: list[tuple[str, str]]) -> None:
-        self.block.event(t, events, self.u)
+    def on_event(self, t: float, events: list[Event]) -> None:
+        self._call("event", t, events, self.u)
         self._out = None
-
-    def close(self) -> None:
-        pass
 
 
 def _crosses(before: float, after: float, direction: int) -> bool:

@@ -7,6 +7,11 @@ class ConfigError(ValueError):
     """Components that cannot be run together; the message names the scenario key."""
 
 
+class SimulationError(RuntimeError):
+    """A run that cannot go on (a block that raised or returned NaN); the message names the
+    component, what it was doing, the time and the connection."""
+
+
 def read_toml(path: Path, error: type[Exception], what: str) -> dict:
     """The TOML file's tables, or `error` naming the file: missing, or not TOML and where."""
     try:

@@ -1,23 +1,29 @@
 """The master: event-located co-simulation of FMUs and Python blocks.
 
-One loop for every run. At each communication point t the master sets every component's inputs
-from the outputs they are connected to, in the order of the feedthrough graph (a component whose
-outputs depend directly on an input is evaluated after the producer of that input), forwarding
-output derivatives to consumers that interpolate their inputs. Then it steps every component to
-the next point: the next grid point, or the earliest time event a component announces.
+One loop for every run (:meth:`Master.run`): **plan** the next communication point (the next grid
+point, or the earliest time event a component announces), **step** every component to it, read
+their **reports** (:class:`cosim.components.StepReport`), **roll back** every component to the
+earliest event inside the step and step them all exactly to it, and **deliver** the events there
+at one event point (:meth:`Master._event_point`): the sample before the event, the exchange, the
+blocks' reaction, the sample after it.
 
-Event location: the master saves every component's state before the step. After it, each
-component says whether an event happened strictly inside the step and when (our plant FMUs
-export it; a foreign FMU's declared indicator outputs are bracketed by bisection with rollback).
-If one did, the master restores every component and steps all of them exactly to the earliest
-event. Our plant FMUs process an event that falls on the end of a step within that step, so at
-the event point the plant is in its post-event state; the master records a sample before the
-blocks react (with the pre-impact velocities ``*_pre`` in place of the velocities) and one after,
-then lets the blocks see the event. An event within ``coincidence_tol`` of the end of the step (a
-time event, say) is the same event point: the controller sees both at once. An event at the very
-start of a step (new inputs that pull a closed contact open it at once) is an event point at that
-communication point: the blocks react there, seeing the plant as it is at t (the contact about to
-open), and the step is taken again with their reaction.
+At every communication point the master sets every component's inputs from the outputs they are
+connected to, in the order of the feedthrough graph (a component whose outputs depend directly
+on an input is evaluated after the producer of that input), forwarding output derivatives to
+consumers that interpolate their inputs.
+
+Our plant FMUs process an event that falls on the end of a step within that step, so at the event
+point the plant is in its post-event state; the sample before the event shows the pre-impact
+velocities ``*_pre`` (:data:`cosim.contract.PRE_SUFFIX`) in place of the velocities, and the
+blocks' outputs and everyone's inputs as they acted up to the event. An event within
+``coincidence_tol`` of a time event is the same event point: the controller sees both at once.
+An event at the very start of a step (new inputs that pull a closed contact open it at once) is
+an event point at that communication point: the blocks react there, seeing the plant as it is at
+t, and the step is taken again with their reaction.
+
+The record is the truth: it holds both ends of every connection, and every recorded input is the
+value that acted on its component over the step that follows the sample
+(:meth:`Result.connection_mismatch` checks it).
 """
 from __future__ import annotations
 
@@ -27,8 +33,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .components import BlockComponent
-from .errors import ConfigError
+from .components import QUIET, Component, StepReport
+from .contract import PRE_SUFFIX, Event, EventKind
+from .errors import ConfigError, SimulationError
 
 
 @dataclass
@@ -44,12 +51,15 @@ class Result:
     names: list[str]
     time: np.ndarray
     values: np.ndarray                    # (samples, len(names))
-    events: list[tuple] = field(default_factory=list)
+    events: list[Event] = field(default_factory=list)
     side: np.ndarray | None = None        # per sample: 0 grid/point, -1 before an event, +1 after
     steps: int = 0
     rollbacks: int = 0
     bracket_steps: int = 0
     wall_time: float = 0.0
+    connections: list[Connection] = field(default_factory=list)
+    held: np.ndarray | None = None        # per sample: it shows what acted up to an event inside a step
+    held_outputs: set[str] = field(default_factory=set)   # components whose outputs are held over a step
 
     def __getitem__(self, name: str) -> np.ndarray:
         try:
@@ -62,15 +72,33 @@ class Result:
         n = self[f"{prefix}impacts"]
         return self.time[1:][np.diff(n) > 0]
 
-    def at_events(self, component: str, kind: str = "impact") -> list[tuple[float, int]]:
-        """(time, row of the post-event sample) of each logged event of that kind and component."""
+    def at_events(self, component: str, kind: str = EventKind.IMPACT) -> list[tuple[float, int]]:
+        """(time, row of the post-event sample) of each logged event of that kind and component
+        (one per instant: two contacts struck at once are one row)."""
         out = []
-        for t, c, k in self.events:
-            if c == component and k == kind:
-                rows = np.flatnonzero(np.abs(self.time - t) <= 1e-9 * max(1.0, abs(t)))
-                if len(rows):
-                    out.append((t, int(rows[-1])))
+        for t in sorted({e.t for e in self.events if e.component == component and e.kind == kind}):
+            rows = np.flatnonzero(np.abs(self.time - t) <= 1e-9 * max(1.0, abs(t)))
+            if len(rows):
+                out.append((t, int(rows[-1])))
         return out
+
+    def connection_mismatch(self) -> tuple[float, str, float] | None:
+        """The largest |recorded input - what fed it| over every connection, with its time and
+        connection, or None if every one matches exactly. On a sample that shows what acted up to
+        an event inside a step (``held``), the input is the one of the previous sample, and so is
+        the output of a block (held over the step); elsewhere the input is the recorded output."""
+        worst = None
+        held = self.held if self.held is not None else np.zeros(len(self.time), bool)
+        for c in self.connections:
+            src, dst = self[c.source], self[c.target]
+            prev_src, prev_dst = np.r_[src[:1], src[:-1]], np.r_[dst[:1], dst[:-1]]
+            err = np.abs(dst - np.where(held, prev_dst, src))
+            if c.source.partition(".")[0] in self.held_outputs:
+                err = np.maximum(err, np.where(held, np.abs(src - prev_src), 0.0))
+            i = int(np.argmax(err)) if len(err) else 0
+            if len(err) and err[i] > 0 and (worst is None or err[i] > worst[2]):
+                worst = (float(self.time[i]), f"{c.key} ({c.source} -> {c.target})", float(err[i]))
+        return worst
 
 
 def _split(ref: str, key: str) -> tuple[str, str]:
@@ -80,14 +108,34 @@ def _split(ref: str, key: str) -> tuple[str, str]:
     return comp, var
 
 
+@dataclass
+class _Feed:
+    """Inputs of one component taken from one producer at a communication point."""
+    read: object           # () -> values of the producer's outputs
+    write: object          # (values, derivatives) -> None
+    derivatives: list | None     # (producer, output) to forward, or None
+    links: list[str]       # the connections, for messages
+
+
+@dataclass
+class _Recorder:
+    """The recorded variables of one component and where they go in a sample."""
+    component: Component
+    pos: list[int]
+    read: object
+    read_pre: object       # the same, with the pre-impact velocities
+    held: bool             # a block: before an event, its record is what it held since the last sample
+
+
 class Master:
-    def __init__(self, components: dict, connections: list[Connection], step: float, record: list[str] | None = None,
-                 locate_events: bool = True, locate: set[str] | None = None, time_events: bool = True,
-                 min_event_interval: float = 0.0, coincidence_tol: float = 1e-9, forward_derivatives: bool = True,
-                 record_pre_events: bool = True):
+    def __init__(self, components: dict[str, Component], connections: list[Connection], step: float,
+                 record: list[str] | None = None, locate_events: bool = True, locate: set[str] | None = None,
+                 time_events: bool = True, min_event_interval: float = 0.0, coincidence_tol: float = 1e-9,
+                 forward_derivatives: bool = True, record_pre_events: bool = True):
         if not (isinstance(step, (int, float)) and step > 0 and math.isfinite(step)):
             raise ConfigError(f"step = {step!r}: the communication step must be a positive number of seconds")
         self.components = components
+        self.connections = list(connections)
         self.step_size = float(step)
         self.locate_events = locate_events
         self.locate = set(components) if locate is None else set(locate)
@@ -101,12 +149,15 @@ class Master:
         # per component, the inputs some output depends on at the same instant; the others are sampled
         self.direct = {n: set().union(*(c.feedthrough(o) for o in c.outputs)) for n, c in components.items()}
         self.order = self._evaluation_order(connections)
-        self.record = record or [f"{c}.{o}" for c, comp in components.items() for o in comp.outputs]
+        self.record = list(record or [f"{c}.{o}" for c, comp in components.items() for o in comp.outputs])
+        for c in connections:     # the record shows what acted: both ends of every connection
+            self.record += [ref for ref in (c.source, c.target) if ref not in self.record]
         self._recorders = self._make_recorders(self.record)
         self._feeds = self._make_feeds()
+        self._blocks = [c for c in components.values() if c.reacts]
 
     # ------------------------------------------------------------ checks
-    def _component(self, name: str, key: str):
+    def _component(self, name: str, key: str) -> Component:
         if name not in self.components:
             raise ConfigError(f"{key}: no component '{name}' (components: {', '.join(self.components)})")
         return self.components[name]
@@ -132,7 +183,7 @@ class Master:
             if su and tu and su != tu:
                 raise ConfigError(f"{c.key}: '{c.source}' is in {su} but '{c.target}' is in {tu}")
             seen[c.target] = c.key
-            self.incoming[tc].append((sc, sv, tv))
+            self.incoming[tc].append((sc, sv, tv, c.key))
         for name, comp in self.components.items():
             for port in comp.inputs.values():
                 if f"{name}.{port.name}" not in seen and port.start is None:
@@ -178,7 +229,7 @@ class Master:
             visit(n, [])
         return order
 
-    def _make_recorders(self, refs: list[str]):
+    def _make_recorders(self, refs: list[str]) -> list[_Recorder]:
         groups = {}
         for i, ref in enumerate(refs):
             comp, var = _split(ref, "record")
@@ -190,17 +241,13 @@ class Master:
             groups[comp][0].append(var)
             groups[comp][1].append(i)
         recorders = []
-        for comp, (vars_, pos) in groups.items():
+        for comp, (names, pos) in groups.items():
             c = self.components[comp]
-            outs = [(v, p) for v, p in zip(vars_, pos) if v in c.outputs]
-            ins = [(p, v) for v, p in zip(vars_, pos) if v not in c.outputs]
-            names = [v for v, _ in outs]
-            pre = [(v + "_pre") if (v + "_pre") in c.outputs else v for v in names]
-            recorders.append((c, names, [p for _, p in outs], c.reader(names) if names else None,
-                              c.reader(pre) if names else None, ins))
+            pre = [n + PRE_SUFFIX if n + PRE_SUFFIX in c.outputs else n for n in names]
+            recorders.append(_Recorder(c, pos, c.reader(names), c.reader(pre), c.held_outputs))
         return recorders
 
-    def _make_feeds(self):
+    def _make_feeds(self) -> list[_Feed]:
         """Per component, the inputs it takes from each producer. A producer evaluated earlier in
         the order feeds it at once; one evaluated later (always into an input without direct
         feedthrough) feeds it in a second pass, once every output at this point is final."""
@@ -209,96 +256,136 @@ class Master:
         for name in self.order:
             comp = self.components[name]
             by_source = {}
-            for sc, sv, tv in self.incoming[name]:
-                by_source.setdefault(sc, ([], []))
-                by_source[sc][0].append(sv)
-                by_source[sc][1].append(tv)
-            for sc, (sv, tv) in by_source.items():
+            for sc, sv, tv, key in self.incoming[name]:
+                by_source.setdefault((sc, tv in self.direct[name]), []).append((sv, tv, key))
+            for (sc, direct), links in by_source.items():
                 src = self.components[sc]
-                with_derivs = self.forward_derivatives and comp.can_interpolate_inputs and src.provides_derivatives
-                groups = {True: ([], []), False: ([], [])}
-                for a, b in zip(sv, tv):
-                    groups[b in self.direct[name]][0].append(a)
-                    groups[b in self.direct[name]][1].append(b)
-                for direct, (svs, tvs) in groups.items():
-                    if svs:
-                        feed = (comp, src, svs, tvs, src.reader(svs), with_derivs)
-                        (early if direct and rank[sc] < rank[name] else late).append(feed)
+                svs, tvs, keys = (list(x) for x in zip(*links))
+                forward = self.forward_derivatives and comp.can_interpolate_inputs and src.provides_derivatives
+                feed = _Feed(src.reader(svs), comp.writer(tvs, forward), [(src, v) for v in svs] if forward else None,
+                             [f"{k} ({sc}.{s} -> {name}.{t})" for k, s, t in zip(keys, svs, tvs)])
+                (early if direct and rank[sc] < rank[name] else late).append(feed)
         return early + late
 
-    # ------------------------------------------------------------ the loop
+    # ------------------------------------------------------------ one communication point
     def exchange(self) -> None:
-        """Inputs of every component from the outputs at the current point."""
-        for comp, src, svars, tvars, read, with_derivs in self._feeds:
-            derivs = [src.output_derivative(v) for v in svars] if with_derivs else None
-            comp.set_inputs(tvars, read(), derivs)
+        """Inputs of every component from the outputs at the current point. A NaN stops the run
+        where it would enter a component."""
+        for feed in self._feeds:
+            try:
+                values = feed.read()
+                derivs = [src.output_derivative(v) for src, v in feed.derivatives] if feed.derivatives else None
+            except SimulationError as err:
+                raise SimulationError(f"{err}; it feeds {', '.join(feed.links)}") from None
+            if any(map(math.isnan, values)):
+                bad = [link for link, v in zip(feed.links, values) if math.isnan(v)]
+                raise SimulationError(f"NaN at t = {self._t:.12g} s in {', '.join(bad)}")
+            feed.write(values, derivs)
 
-    def _row(self, struck: set[str] | None = None, previous: list[float] | None = None) -> list[float]:
+    def _row(self, struck: set[str] = frozenset(), previous: list[float] | None = None) -> list[float]:
         """The recorded signals now. For the sample before an event (`previous` given): a plant
-        struck at this point shows its pre-impact velocities (its *_pre outputs), and a block the
-        outputs it held since the previous sample, which are what acted up to the event."""
+        struck at this point shows its pre-impact velocities, and a block what it held since the
+        previous sample, which is what acted up to the event."""
         row = [0.0] * len(self.record)
-        for c, outs, pos, read, read_pre, ins in self._recorders:
-            if previous is not None and isinstance(c, BlockComponent):
-                for p in pos:
+        for rec in self._recorders:
+            if previous is not None and rec.held:
+                for p in rec.pos:
                     row[p] = previous[p]
-            elif read:
-                for p, v in zip(pos, (read_pre if struck and c.name in struck else read)()):
+            else:
+                for p, v in zip(rec.pos, (rec.read_pre if rec.component.name in struck else rec.read)()):
                     row[p] = v
-            for p, v in ins:
-                row[p] = c.inputs_value(v)
         return row
 
-    def _time_event(self, comps, t: float, t_grid: float, eps: float) -> tuple[float, list[str]]:
+    def _sample(self, t: float, side: int, row: list[float] | None = None) -> None:
+        self._held.append(row is not None)
+        self._times.append(t)
+        self._rows.append(self._row() if row is None else row)
+        self._sides.append(side)
+
+    def _react(self, t: float, events: list[Event]) -> None:
+        """The blocks see the events at t, and their reaction reaches the others."""
+        for c in self._blocks:
+            c.on_event(t, events)
+        self.exchange()
+
+    def _event_point(self, t: float, events: list[Event], struck: set[str], at_start: bool) -> None:
+        """Both samples of an event point, the exchange, and the blocks' reaction. At a step's
+        start the sample at t already taken is the one before the event."""
+        self.events += events
+        if at_start:
+            self.exchange()
+            self._react(t, events)
+            if self.record_pre_events and self._sides[-1] == 0:
+                self._sides[-1] = -1
+                self._sample(t, 1)
+            else:
+                self._rows[-1], self._sides[-1] = self._row(), 1
+            return
+        if self.record_pre_events:
+            self._sample(t, -1, self._row(struck, self._rows[-1]))
+        self.exchange()
+        self._react(t, events)
+        self._sample(t, 1)
+
+    # ------------------------------------------------------------ planning and stepping
+    def _plan(self, t: float, t_grid: float, eps: float) -> tuple[float, list[Event]]:
         """The next communication point after t: the grid point, or a time event before it (or on
-        it, within eps: then the event's own time), with the components that announced it."""
+        it, within eps: then the event's own time), with the time events there."""
         if not self.time_events:
             return t_grid, []
-        found = [(c.next_time_event(t), c.name) for c in comps]
+        found = [(c.next_time_event(t), c.name) for c in self.components.values()]
         t_min = min((te for te, _ in found), default=math.inf)
         if t_min > t_grid + eps:
             return t_grid, []
-        return t_min, [name for te, name in found if te - t_min <= eps]
+        return t_min, [Event(t_min, name, EventKind.TIME) for te, name in found if te - t_min <= eps]
 
-    def _step_all(self, comps, t: float, t_end: float) -> None:
-        for c in comps:
-            c.step(t, t_end - t)
+    def _step(self, t: float, t_end: float) -> list[StepReport]:
+        self.steps += 1
+        return [c.step(t, t_end - t) for c in self.components.values()]
 
-    def _earliest_event(self, t, t_end, saved, before, last_located) -> float:
-        """The earliest event strictly inside (t, t_end) that the policy locates, or +inf."""
+    def _save(self) -> list:
+        return [c.get_state() for c in self.components.values()]
+
+    def _restore(self, saved: list) -> None:
+        for c, s in zip(self.components.values(), saved):
+            c.set_state(s)
+
+    def _free(self, saved: list) -> None:
+        for c, s in zip(self.components.values(), saved):
+            c.free_state(s)
+
+    def _earliest(self, reports: list[StepReport], t_cut: float) -> float:
+        """The earliest event before t_cut that the policy locates, or +inf. Events closer than
+        min_event_interval to a component's previous located one are stepped over, but for the
+        end of an accumulation (contact closed) and a detachment."""
         t_ev = math.inf
-        for name in self.locate:
-            c = self.components[name]
-            te = c.event_inside(t, t_end - t, saved[name], before.get(name, []))
-            if te is None:
+        for c, r in zip(self.components.values(), reports):
+            if r is QUIET or c.name not in self.locate:
                 continue
-            if te - last_located[name] >= self.min_event_interval:
-                t_ev = min(t_ev, te)
-            else:
-                # an accumulation stepped over: its end (contact closed) or a detachment still counts
-                last = c.last_event()
-                if last and last[0] in ("contact closed", "detachment") and last[1] < t_end - self.coincidence_tol:
-                    t_ev = min(t_ev, last[1])
+            for e in r.later:
+                if e.t >= min(t_cut, t_ev):
+                    break
+                if (e.t - self._last_located[c.name] >= self.min_event_interval
+                        or e.kind in (EventKind.CLOSED, EventKind.DETACHED)):
+                    t_ev = e.t
+                    break
         return t_ev
 
-    def _react(self, comps, t: float, events: list[tuple[str, str]]) -> None:
-        """The blocks see the events at t, and their reaction reaches the others."""
-        for c in comps:
-            if hasattr(c, "on_event"):
-                c.on_event(t, events)
-        self.exchange()
+    def _coincident(self, t: float, reports: list[StepReport], stop: float) -> tuple[float, list[StepReport]]:
+        """After a step that ends at a time event t: an event within the coincidence after t is
+        the same event point. Returns the point and the reports of the steps to it."""
+        if t + self.coincidence_tol >= stop:
+            return t, reports
+        probe = self._save()
+        t_after = self._earliest(self._step(t, t + self.coincidence_tol), math.inf)
+        self.steps -= 1           # a probe, not a step of the run
+        self._restore(probe)
+        self._free(probe)
+        if t_after == math.inf:
+            return t, reports
+        return t_after, [_merged(a, b) for a, b in zip(reports, self._step(t, t_after))]
 
-    def _start_events(self, t: float, delivered: set) -> list[tuple[str, str]]:
-        """Events our plant FMUs processed at the very start of the step just taken (at t), when
-        it is the step's last event (an event inside the step as well is located first)."""
-        found = []
-        for name in self.locate:
-            c = self.components[name]
-            last = c.last_event()
-            if last and last[1] == t and (name, last[0], t) not in delivered:
-                found.append((name, last[0]))
-        return found
-
+    # ------------------------------------------------------------ the loop
     def run(self, start: float, stop: float, progress=None, initialize: bool = True) -> Result:
         """Runs from start to stop; with initialize=False the components go on from the state they
         are in (set up by the caller)."""
@@ -306,111 +393,90 @@ class Master:
             raise ConfigError(f"time: start = {start}, stop = {stop}: stop must be after start")
         wall0 = _time.perf_counter()
         comps = list(self.components.values())
+        for c in comps:
+            c.locating = self.locate_events and c.name in self.locate
+        locating = any(c.locating for c in comps)
+        self.events, self._times, self._rows, self._sides, self._held = [], [], [], [], []
+        self.steps, self.rollbacks, self._t = 0, 0, start
+        self._last_located = {name: -math.inf for name in self.components}
         eps = 1e-12 * max(1.0, abs(start), abs(stop))
         for c in comps:
             c.initialize(start, stop) if initialize else c.resume()
         self.exchange()
         # the start is an event point for the blocks: they plan from the state the others start in
-        events = [(start, name, "time") for name in self._time_event(comps, start - 2 * eps, start, eps)[1]]
-        self._react(comps, start, [("master", "start")] + [(name, kind) for _, name, kind in events])
-        times, rows, sides = [start], [self._row()], [0]
-        steps, rollbacks = 0, 0
-        last_located = {name: -math.inf for name in self.components}
-        delivered = set()      # (component, kind, t) of events at a step's start, already seen
+        timed = self._plan(start - 2 * eps, start, eps)[1]
+        self.events += timed
+        self._react(start, [Event(start, "master", EventKind.START)] + timed)
+        self._sample(start, 0)
+        delivered = set()      # events at the current point's start already delivered
         t, n, h = start, 1, self.step_size
-        locating = self.locate_events and bool(self.locate)
         while t < stop - eps:
             t_grid = min(start + n * h, stop)
             if t_grid - t <= eps:
                 n += 1
                 continue
-            t_next, timed = self._time_event(comps, t, t_grid, eps)
-            saved = {c.name: c.get_state() for c in comps} if locating else None
-            before = {c.name: c.indicator_values() for c in comps if c.indicators} if locating else {}
-            self._step_all(comps, t, t_next)
-            steps += 1
+            t_next, timed = self._plan(t, t_grid, eps)                        # plan
+            saved = self._save() if locating else None
+            reports = self._step(t, t_next)                                   # step
             if locating:
-                at_start = self._start_events(t, delivered)
-                if at_start:
-                    # the inputs set at t changed the plant at once (a contact they pull opens): the
-                    # event is at the communication point t itself, so the blocks react there and
-                    # the step is taken again with their reaction
-                    for c in comps:
-                        c.set_state(saved[c.name])
-                    rollbacks += 1
-                    delivered |= {(name, kind, t) for name, kind in at_start}
-                    events += [(t, name, kind) for name, kind in at_start]
-                    for name, _ in at_start:
-                        last_located[name] = t
-                    self.exchange()
-                    self._react(comps, t, at_start)
-                    if self.record_pre_events and sides[-1] == 0:
-                        sides[-1] = -1          # the sample at t, before the blocks reacted
-                        times.append(t)
-                        rows.append(self._row())
-                        sides.append(1)
-                    else:
-                        rows[-1], sides[-1] = self._row(), 1
+                fresh = [e for r in reports for e in r.at_start if e not in delivered]   # report
+                if fresh:
+                    # the inputs set at t changed a plant at once: the blocks react at t, and the
+                    # step is taken again with their reaction
+                    self._restore(saved)
+                    self._free(saved)
+                    self.rollbacks += 1
+                    delivered.update(fresh)
+                    self._last_located.update((e.component, t) for e in fresh)
+                    self._event_point(t, fresh, set(), at_start=True)
                     continue
-                t_ev = self._earliest_event(t, t_next, saved, before, last_located)
-                if t_ev < t_next - self.coincidence_tol:
-                    for c in comps:
-                        c.set_state(saved[c.name])
-                    self._step_all(comps, t, t_ev)
-                    steps += 1
-                    rollbacks += 1
+                t_ev = self._earliest(reports, t_next - self.coincidence_tol)
+                if t_ev < math.inf:                                           # roll back
+                    self._restore(saved)
+                    self.rollbacks += 1
+                    reports = self._step(t, t_ev)
                     t_next, timed = t_ev, []
-                if timed and t_next + self.coincidence_tol < stop:
-                    # an event just after a time event, within the coincidence, is that event point
-                    probe = {c.name: c.get_state() for c in comps}
-                    self._step_all(comps, t_next, t_next + self.coincidence_tol)
-                    t_after = self._earliest_event(t_next, t_next + 2 * self.coincidence_tol, probe, {}, last_located)
-                    for c in comps:
-                        c.set_state(probe[c.name])
-                    if t_after < math.inf:
-                        self._step_all(comps, t_next, t_after)
-                        steps += 1
-                        t_next = t_after
-            t = t_next
-            stepped = [(c.name, kind, te, end) for c in comps for kind, te, end in c.step_events(self.coincidence_tol)
-                       if (c.name, kind, te) not in delivered]
-            for name, _, _, end in stepped:
-                if end:
-                    last_located[name] = t
-            # events inside the step that were not located (policy, or location off) reach the
-            # blocks here, late: a fixed-grid run behaves as a sampled controller would
-            found = [(name, kind, te) for name, kind, te, _ in stepped] + [(name, "time", t) for name in timed]
-            here = [(name, kind) for name, kind, _ in found]
-            if here:
-                # logged at their own time: an impact coinciding with a time event may precede it a little
-                events += [(te, name, kind) for name, kind, te in found]
-                if self.record_pre_events:
-                    struck = {name for name, kind, _, end in stepped if end and kind == "impact"}
-                    times.append(t)
-                    rows.append(self._row(struck, rows[-1]))
-                    sides.append(-1)
-                # the blocks react to the post-event outputs, and their reaction reaches the others
-                self.exchange()
-                self._react(comps, t, here)
+                elif timed:
+                    t_next, reports = self._coincident(t_next, reports, stop)
+                self._free(saved)
+            t_end_tol = t_next - self.coincidence_tol
+            found = [e for r in reports for e in (*r.at_start, *r.later) if e not in delivered] + timed
+            if t_next > t:
+                delivered = set()
+            t = self._t = t_next
+            if found:                                                         # deliver
+                at_end = [e for e in found if e.t >= t_end_tol]
+                self._last_located.update((e.component, t) for e in at_end)
+                struck = {e.component for e in at_end if e.kind == EventKind.IMPACT}
+                # events the policy did not locate reach the blocks here, late, logged at their
+                # own time: a fixed-grid run behaves as a sampled controller would
+                self._event_point(t, found, struck, at_start=False)
             else:
                 self.exchange()
-            times.append(t)
-            rows.append(self._row())
-            sides.append(1 if here else 0)
+                self._sample(t, 0)
             if t >= t_grid - eps:
                 n += 1
             if progress is not None:
                 progress(t, start, stop)
-        return Result(list(self.record), np.array(times), np.array(rows, dtype=float), events, np.array(sides),
-                      steps, rollbacks, sum(c.bracket_steps for c in comps), _time.perf_counter() - wall0)
+        return Result(list(self.record), np.array(self._times), np.array(self._rows, dtype=float), self.events,
+                      np.array(self._sides), self.steps, self.rollbacks, sum(c.bracket_steps for c in comps),
+                      _time.perf_counter() - wall0, self.connections, np.array(self._held, dtype=bool),
+                      {c.name for c in comps if c.held_outputs})
+
+
+def _merged(a: StepReport, b: StepReport) -> StepReport:
+    """The report of two consecutive steps as one."""
+    if b is QUIET:
+        return a
+    return StepReport(a.at_start, a.later + b.at_start + b.later, a.unreported + b.unreported)
 
 
 def simulate_plant(fmu, stop: float, step: float, outputs: list[str] | None = None,
                    locate_events: bool = True) -> Result:
     """One initialized plant FMU from its current time to ``stop``, inputs as they are set.
 
-    The plant alone through the master loop: names in the result are the plant's own, events are
-    (time, kind) pairs, and there is one sample per time point (the post-event one)."""
+    The plant alone through the master loop: names in the result are the plant's own, and there
+    is one sample per time point (the post-event one)."""
     from .components import FMUComponent
 
     comp = FMUComponent("plant", fmu)
@@ -420,7 +486,9 @@ def simulate_plant(fmu, stop: float, step: float, outputs: list[str] | None = No
             names.append(extra)
     master = Master({"plant": comp}, [], step, record=[f"plant.{n}" for n in names],
                     locate_events=locate_events, record_pre_events=False)
-    result = master.run(fmu.time, stop, initialize=False)
+    try:
+        result = master.run(fmu.time, stop, initialize=False)
+    finally:
+        comp.release()
     result.names = names
-    result.events = [(t, kind) for t, _, kind in result.events]
     return result

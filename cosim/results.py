@@ -5,6 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .contract import EventKind
 from .master import Result
 
 
@@ -19,10 +20,11 @@ def write_csv(result: Result, path: str | Path, prefix: str = "") -> Path:
 
 
 def write_events(result: Result, path: str | Path) -> Path:
-    """The event log: one line per event, `time,component,kind`."""
+    """The event log: one line per event, `time,component,kind,contact`."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    lines = ["time,component,kind"] + [f"{t:.17g},{c},{k}" for t, c, k in result.events]
+    lines = ["time,component,kind,contact"] + [f"{e.t:.17g},{e.component},{e.kind},{e.contact or ''}"
+                                               for e in result.events]
     path.write_text("\n".join(lines) + "\n")
     return path
 
@@ -102,7 +104,7 @@ def _finish(fig, ax, spec: dict, out_dir, plt) -> Path:
 
 
 def _impact_map(result: Result, spec: dict, out_dir, plt) -> Path:
-    rows = [row for _, row in result.at_events(spec["impact_map"], "impact")]
+    rows = [row for _, row in result.at_events(spec["impact_map"], EventKind.IMPACT)]
     fig, ax = plt.subplots(figsize=(5.5, 5.0))
     lo, hi = np.inf, -np.inf
     for name, lab in zip(spec["y"], spec.get("labels", spec["y"])):

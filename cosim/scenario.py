@@ -38,6 +38,7 @@ import numpy as np
 from .block import Block
 from .build import ROOT, find_fmu
 from .components import BlockComponent, FMUComponent
+from .contract import EventKind
 from .fmu import FMU
 from .errors import read_toml
 from .master import Connection, ConfigError, Master, Result
@@ -59,12 +60,12 @@ CHECK_SCHEMA = {   # kind -> (keys and types, required keys, at least one of)
                       "times": LIST_NUM, "interval": NUM}, {"component"}, {"rule", "count", "min_count", "times", "interval"}),
     "at_impacts": ({"signal": STR, "component": STR, "from_impact": INT, "value": NUM, "values": LIST_NUM, "tol": NUM},
                    {"signal"}, {"value", "values"}),
-    "events": ({"component": STR, "event": STR, "min": INT, "max": INT, **WINDOW}, set(), {"min", "max"}),
+    "events": ({"component": STR, "event": STR, "contact": STR, "min": INT, "max": INT, **WINDOW}, set(),
+               {"min", "max"}),
     "conservation": ({"signal": STR, "rtol": NUM, **WINDOW}, {"signal", "rtol"}, set()),
     "reference": ({"file": STR, "signals": LIST_STR, "tol": NUM, "time_tol": NUM, **WINDOW}, {"file", "signals", "tol"},
                   set()),
 }
-EVENT_KINDS = ("impact", "contact closed", "detachment", "time")
 
 
 def _of_type(value, types) -> bool:
@@ -291,9 +292,9 @@ class Scenario:
                 raise ScenarioError(f"{p}: {where}.component = {ch['component']!r}: no such component "
                                     f"(components: {', '.join(comps)})")
             ev_kind = ch.get("event")
-            if ev_kind is not None and ev_kind not in EVENT_KINDS and not ev_kind.startswith("crossing of "):
-                raise ScenarioError(f"{p}: {where}.event = {ev_kind!r} (valid: {', '.join(EVENT_KINDS)}, "
-                                    f"'crossing of OUTPUT')")
+            if ev_kind is not None and ev_kind not in set(EventKind):
+                raise ScenarioError(f"{p}: {where}.event = {ev_kind!r} (valid: {', '.join(map(repr, EventKind))}; "
+                                    f"'contact' names the contact, or the indicator of a crossing)")
 
     # ------------------------------------------------------------ building and running
     def _fmu_path(self, name: str, where: str) -> Path:
@@ -375,7 +376,15 @@ class Scenario:
 
     # ------------------------------------------------------------ checks
     def evaluate(self, result: Result) -> list[CheckResult]:
-        return [_check(self.path, i, ch, result) for i, ch in enumerate(self.checks)]
+        """The scenario's checks, and the record's own: every recorded input is the output that
+        fed it (held since the previous sample on the sample before an event)."""
+        checks = [_check(self.path, i, ch, result) for i, ch in enumerate(self.checks)]
+        if result.connections:
+            bad = result.connection_mismatch()
+            detail = (f"all {len(result.connections)} connections match at {len(result.time)} samples" if bad is None
+                      else f"{bad[1]} differs by {bad[2]:.3e} at t = {bad[0]:.12g} s")
+            checks.append(CheckResult("record: every input is the output that fed it", bad is None, detail))
+        return checks
 
 
 def _window(ch, result: Result, keep=None):
@@ -424,7 +433,8 @@ def _evaluate(path, i, ch, result: Result) -> CheckResult:
         return CheckResult(name, ok, ", ".join(parts) + f" over {m.sum()} samples")
     if kind == "impact_times":
         comp = ch["component"]
-        times = np.array([t for t, c, k in result.events if c == comp and k == "impact"])
+        # one impact per instant, however many contacts it struck
+        times = np.array(sorted({e.t for e in result.events if e.component == comp and e.kind == EventKind.IMPACT}))
         k0 = int(ch.get("from_impact", 1)) - 1
         sel = times[k0:]
         ok, parts = True, [f"{len(times)} impacts"]
@@ -454,7 +464,7 @@ def _evaluate(path, i, ch, result: Result) -> CheckResult:
     if kind == "at_impacts":
         comp = ch.get("component", ch["signal"].split(".")[0])
         y = _signal(path, where, result, ch["signal"])
-        vals = [y[row] for _, row in result.at_events(comp, "impact")[int(ch.get("from_impact", 1)) - 1:]]
+        vals = [y[row] for _, row in result.at_events(comp, EventKind.IMPACT)[int(ch.get("from_impact", 1)) - 1:]]
         if not vals:
             return CheckResult(name, False, "no located impact")
         tol = float(ch.get("tol", 1e-9))
@@ -468,9 +478,9 @@ def _evaluate(path, i, ch, result: Result) -> CheckResult:
         return CheckResult(name, dev <= tol, f"{len(vals)} impacts, max |{ch['signal']} - {ch['value']:g}| = {dev:.3e} "
                                             f"(tol {tol:g})")
     if kind == "events":
-        sel = [e for e in result.events if ("component" not in ch or e[1] == ch["component"])
-               and ("event" not in ch or e[2] == ch["event"]) and e[0] >= ch.get("after", -math.inf)
-               and e[0] <= ch.get("before", math.inf)]
+        sel = [e for e in result.events if ch.get("component", e.component) == e.component
+               and ch.get("event", e.kind) == e.kind and ch.get("contact", e.contact) == e.contact
+               and ch.get("after", -math.inf) <= e.t <= ch.get("before", math.inf)]
         ok = len(sel) >= ch.get("min", 0) and len(sel) <= ch.get("max", math.inf)
         return CheckResult(name, ok, f"{len(sel)} events (min {ch.get('min', 0)}, max {ch.get('max', 'none')})")
     if kind == "conservation":

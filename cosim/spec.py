@@ -27,6 +27,7 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .contract import KERNEL_PARAMETERS, MAX_CONTACTS, PRE_SUFFIX, STEP_OUTPUTS, contact_mask_outputs
 from .errors import read_toml
 
 
@@ -75,15 +76,6 @@ class Spec:
         return [v for v in self.variables if v.causality == "input"]
 
 
-# Tolerances of the kernel, a parameter of every plant.
-KERNEL_PARAMETERS = [
-    ("rtol", 1e-10, "1", "relative tolerance of the Dormand-Prince 5(4) integrator"),
-    ("atol", 1e-12, "1", "absolute tolerance of the integrator"),
-    ("gap_tol", 1e-11, "m", "a contact with a gap below this touches (simultaneous impacts, closing)"),
-    ("zeno_gap", 1e-10, "m", "an accumulation of impacts is summed once the next bounce would rise less than this"),
-]
-
-MAX_CONTACTS = 16   # KMAX of plant_src/common/linalg.h
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 
@@ -150,7 +142,7 @@ def load_spec(path: str | Path) -> Spec:
         raise SpecError(f"{path}: a plant needs at least one [[contacts]] entry")
     if len(contacts) > MAX_CONTACTS:
         raise SpecError(f"{path}: {len(contacts)} contacts: the kernel's LCP solver takes at most {MAX_CONTACTS} "
-                        f"(KMAX in plant_src/common/linalg.h)")
+                        f"(MAX_CONTACTS of cosim/contract.py)")
     direct = kind in ("controller", "model")   # implements model.h itself, without the kernel
     if direct and (coords or contacts):
         raise SpecError(f"{path}: a controller has no [[coordinates]] or [[contacts]] (they belong to plants)")
@@ -194,7 +186,7 @@ def load_spec(path: str | Path) -> Spec:
         out(c["q"], c.get("q_description", c["q"]), c.get("q_unit"))
         out(c["v"], c.get("v_description", c["v"]), c.get("v_unit"))
     for c in coords:
-        out(c["v"] + "_pre", f"{c['v']} just before the last impact", c.get("v_unit"), variability="discrete")
+        out(c["v"] + PRE_SUFFIX, f"{c['v']} just before the last impact", c.get("v_unit"), variability="discrete")
     restitutions = {v.name for v in variables if v.causality == "parameter"}
     for i, c in enumerate(contacts):
         where = f"contacts[{i}]"
@@ -212,14 +204,8 @@ def load_spec(path: str | Path) -> Spec:
         out(c["lambda"], f"contact force of {text} while closed (depends on the inputs)", feedthrough=True)
         out(c["impulse"], f"impulse of the last impact on {text}", variability="discrete")
         out(c["closed"], f"contact {text} closed (persistent contact)", type="Boolean", variability="discrete")
-    out("t_event", "time of the last event (impact, contact closed, detachment)", "s", variability="discrete")
-    out("t_step_event", "time of the first event after the start of the last doStep (its end if none)", "s",
-        variability="discrete")
-    out("impacts", "number of impacts so far (a summed accumulation counts the impacts simulated before it)",
-        type="Integer", variability="discrete")
-    out("event_kind", "kind of the last event: 0 none, 1 impact, 2 contact closed, 3 detachment",
-        type="Integer", variability="discrete")
-    out("step_events", "number of events inside the last doStep", type="Integer", variability="discrete")
+    for o in (*STEP_OUTPUTS, *contact_mask_outputs()):
+        out(o.name, o.description, o.unit, type=o.type, variability="discrete")
     for i, o in enumerate(data.get("outputs", [])):
         variables.append(_user_variable(o, "output", f"outputs[{i}]", path))
     return _number(spec, variables, path)
@@ -233,7 +219,7 @@ def _number(spec: Spec, variables: list[Variable], path: Path) -> Spec:
             raise SpecError(f"{path}: variable name {v.name!r} must be a C identifier")
         if v.name in seen:
             raise SpecError(f"{path}: variable '{v.name}' is defined twice (names must be unique, including the "
-                            f"kernel's: {', '.join(k[0] for k in KERNEL_PARAMETERS)}, t_event, impacts, ...)")
+                            f"kernel's: {', '.join(k[0] for k in KERNEL_PARAMETERS)}, t_event, impacts, step_events, ...)")
         seen[v.name] = v
     counters = {"Real": 0, "Integer": 0, "Boolean": 0}
     for vr, v in enumerate(variables):

@@ -19,7 +19,7 @@ LAMBDA_D, K_F, GAMMA1 = _pd["lambda_d"], _pd["K_f"], _pd["gamma1"]
 
 def events(r, kind, lo=-math.inf, hi=math.inf):
     """Times of the arm's events of this kind in [lo, hi)."""
-    return np.array([t for t, c, k in r.events if c == "arm" and k == kind and lo <= t < hi])
+    return np.array([t for t, c, k, _ in r.events if c == "arm" and k == kind and lo <= t < hi])
 
 
 def cycle_events(r, k, kind):

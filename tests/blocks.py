@@ -2,6 +2,7 @@
 import math
 
 from cosim.block import Block
+from cosim.contract import EventKind
 
 
 class Ramp(Block):
@@ -48,7 +49,7 @@ class Clock(Block):
         return min(later) if later else math.inf
 
     def event(self, t, events, u):
-        if any(kind == "time" for _, kind in events):
+        if any(e.kind == EventKind.TIME for e in events):
             self.n += 1
             self.seen.append((t, tuple(events), u["y"]))
 
@@ -72,6 +73,41 @@ class Lifter(Block):
     def event(self, t, events, u):
         if t >= self.t_lift and self.F == 0.0:
             self.F = self.F1
-        if any(kind == "detachment" for _, kind in events):
+        if any(e.kind == EventKind.DETACHED for e in events):
             self.F = self.F2
             self.seen.append(t)
+
+
+class SampledGain(Block):
+    """u = k y with y sampled (no direct feedthrough); counts its output() calls in `calls`."""
+    inputs = {"y": 0.0}
+    outputs = ("u",)
+    parameters = {"k": 1.0}
+    feedthrough = False
+
+    def start(self, t):
+        self.calls = 0
+
+    def output(self, t, u):
+        self.calls += 1
+        return {"u": self.k * u["y"]}
+
+
+class RaisesAfter(Block):
+    """force = 0 until t_fail, then output() raises: a controller with a bug."""
+    inputs = {}
+    outputs = ("force",)
+    parameters = {"t_fail": 0.5}
+    feedthrough = False
+
+    def output(self, t, u):
+        if t > self.t_fail:
+            raise ZeroDivisionError("float division by zero")
+        return {"force": 0.0}
+
+
+class NaNAfter(RaisesAfter):
+    """force = 0 until t_fail, then NaN."""
+
+    def output(self, t, u):
+        return {"force": math.nan if t > self.t_fail else 0.0}

@@ -49,7 +49,7 @@ def test_two_impact_strategy_reaches_the_corner_with_the_forces_of_the_virtual_s
     np.testing.assert_allclose(r["arm.lambda"][-1], -GAMMA1 * Ty, rtol=1e-6)
     np.testing.assert_allclose(r["arm.lambda_wall"][-1], GAMMA1 * (Tx - X_W), rtol=1e-6)
     assert r["pd.phase"][-1] == 4.0
-    closed = [t for t, c, k in r.events if c == "arm" and k == "contact closed"]
+    closed = [t for t, c, k, _ in r.events if c == "arm" and k == "contact closed"]
     assert len(closed) == 2 and closed[1] - closed[0] < 0.5        # both accumulations end, close together
 
 
@@ -57,7 +57,7 @@ def test_targets_A_then_B_reach_the_wall_with_V_decreasing_between_wall_impacts_
     r = _run("general")
     t_B = r.time[np.flatnonzero(r["pd.phase"] == 3)[0]]
     wall = []
-    for t in [t for t, c, k in r.events if c == "arm" and k == "impact" and t < t_B]:
+    for t in [t for t, c, k, _ in r.events if c == "arm" and k == "impact" and t < t_B]:
         post = np.flatnonzero((r.time == t) & (r.side == 1))[0]
         if abs(r["arm.gap_wall"][post]) < 1e-9:
             before = np.flatnonzero((r.time < t) & (r.side == 0))[-1]      # V(t^-) to one step

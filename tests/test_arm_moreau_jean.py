@@ -90,11 +90,11 @@ def on_grid(r, name, times):
 
 
 def impacts(events):
-    return np.array([t for t, c, k in events if c == "arm" and k == "impact"])
+    return np.array([t for t, c, k, _ in events if c == "arm" and k == "impact"])
 
 
 def first_closed(events):
-    return [t for t, c, k in events if c == "arm" and k == "contact closed"][0]
+    return [t for t, c, k, _ in events if c == "arm" and k == "contact closed"][0]
 
 
 def test_reference_plant_is_the_controllers_model():

@@ -1,6 +1,6 @@
 """scenarios/arm_noise.toml: the cyclic task with measurement noise on the controller's inputs
 (controllers/sensor_noise.py). Two paths: with every sigma = 0 the run is bit-identical to
-arm_cyclic_pdplus.toml (the noise block is transparent, the lambda channel keeps its sampling).
+arm_cyclic_pdplus.toml with the force held one sample (the noise block samples lambda).
 A closed form: on the ground the force error follows e_k = -K_f (e_(k-1) + n_(k-1)) - r_k with
 the measured force lambda + n, n ~ N(0, sigma_lambda^2) white, so e is AR(1) with
 std(e) = K_f sigma_lambda / sqrt(1 - K_f^2) (r, ~1e-4 N here, is negligible against it)."""
@@ -23,12 +23,26 @@ def _run(name, stop=None, **noise):
     return sc, sc.run()
 
 
-def test_without_noise_the_run_is_the_noiseless_scenario_bit_for_bit(fmus):
+def test_without_noise_the_run_is_the_noiseless_scenario_with_the_force_sampled_bit_for_bit(fmus, tmp_path):
+    """The noise block computes its outputs once per communication point and samples lambda (it
+    declares it so: the force depends on the torque the measurements set), so at sigma = 0 it is
+    the noiseless scenario with the angles and rates passed through and the force held one more
+    sample: arm_cyclic_pdplus with a sample-and-hold (tests/blocks.py:SampledGain, k = 1) between
+    arm.lambda and pd.lambda, bit for bit."""
+    held = tmp_path / "held_force.toml"
+    held.write_text(f'base = "{ROOT / "scenarios" / "arm_cyclic_pdplus.toml"}"\n' + """connections = [
+    "arm.theta1 -> pd.theta1", "arm.theta2 -> pd.theta2", "arm.omega1 -> pd.omega1", "arm.omega2 -> pd.omega2",
+    "arm.lambda -> hold.y", "hold.u -> pd.lambda", "pd.tau1 -> arm.tau1", "pd.tau2 -> arm.tau2"]
+[components.hold]
+block = "tests/blocks.py:SampledGain"
+""")
     _, a = _run("arm_noise.toml", stop=12.0, sigma_theta=0.0, sigma_omega=0.0, sigma_lambda=0.0)
-    _, b = _run("arm_cyclic_pdplus.toml", stop=12.0)
-    assert np.array_equal(a.time, b.time) and a.events == b.events
-    for s in ("arm.y", "arm.x", "arm.lambda", "pd.V", "pd.phase"):
+    _, b = _run(held, stop=12.0)
+    assert np.array_equal(a.time, b.time) and a.events == b.events and len(a.events) > 20
+    for s in ("arm.y", "arm.x", "arm.lambda", "pd.V", "pd.phase", "pd.lambda"):
         assert np.array_equal(a[s], b[s]), s
+    exchanged = a.side != -1      # the samples taken after an exchange: the force is the previous one's
+    assert np.array_equal(a["noise.lambda_measured"][exchanged][1:], a["arm.lambda"][exchanged][:-1])
 
 
 def test_the_seed_fixes_the_noise(fmus):

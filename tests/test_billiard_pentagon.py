@@ -26,7 +26,7 @@ def run(variant=None, step=None, locate=None):
 
 
 def impacts(result):
-    return np.array([t for t, c, k in result.events if c == "plant" and k == "impact"])
+    return np.array([t for t, c, k, _ in result.events if c == "plant" and k == "impact"])
 
 
 @pytest.fixture(scope="module")
@@ -101,7 +101,7 @@ def test_impact_and_time_event_at_an_integer_are_one_event_point():
     new desired velocity at once (two samples at t = k: before and after, nothing between)."""
     _, r = run(None, 1e-3)
     for k in range(5, 10):
-        at_k = [(c, kind) for t, c, kind in r.events if abs(t - k) < 1e-9]
+        at_k = [(c, kind) for t, c, kind, _ in r.events if abs(t - k) < 1e-9]
         assert sorted(at_k) == [("controller", "time"), ("plant", "impact")], (k, at_k)
         rows = np.flatnonzero(r.time == float(k))
         assert list(r.side[rows]) == [-1, 1]

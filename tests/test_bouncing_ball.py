@@ -35,7 +35,7 @@ def test_impact_times_and_accumulation_match_closed_form(ball, e):
     located = r.impact_times()
     assert len(located) == n
     np.testing.assert_allclose(located, expected, rtol=0, atol=1e-12)
-    closed = [t for t, kind in r.events if kind == "contact closed"]
+    closed = [t for t, _, kind, _ in r.events if kind == "contact closed"]
     assert len(closed) == 1
     assert abs(closed[0] - t_inf) < 1e-9
 
@@ -53,7 +53,7 @@ def test_rest_after_accumulation_without_chatter(ball, e):
     assert np.all(r["in_contact"][after] == 1)
     assert np.all(r["in_contact"][r.time < t_inf - 1e-9] == 0)
     # no event and no impact once the contact has closed
-    assert all(t <= t_inf + 1e-9 for t, _ in r.events)
+    assert all(t <= t_inf + 1e-9 for t, *_ in r.events)
     assert np.ptp(r["impacts"][after]) == 0
 
 
@@ -68,7 +68,7 @@ def test_upward_force_lifts_off_at_the_right_instant(ball):
     ball.set_input_derivative("F", 1, k)
     r = simulate_plant(ball, ta + 2.0, 0.01)
     t_lift = ta + m * G / k
-    detach = [t for t, kind in r.events if kind == "detachment"]
+    detach = [t for t, _, kind, _ in r.events if kind == "detachment"]
     assert len(detach) == 1 and abs(detach[0] - t_lift) < 1e-9
     before = r.time < t_lift - 1e-9
     np.testing.assert_allclose(r["lambda"][before], m * G - k * (r.time[before] - ta), atol=1e-9)

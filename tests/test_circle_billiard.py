@@ -84,7 +84,7 @@ def test_accumulation_while_sliding_then_persistent_contact_on_the_circle(billia
     billiard.initialize(parameters={"e": 0.5, "x0": 0.0, "y0": 0.5, "vx0": 0.0, "vy0": 0.0})
     billiard.set("ux", 1.0)
     r = simulate_plant(billiard, 20.0, 0.01)
-    closed = [t for t, kind in r.events if kind == "contact closed"]
+    closed = [t for t, _, kind, _ in r.events if kind == "contact closed"]
     assert len(closed) == 1 and r["impacts"][-1] > 5
     after = r.time > closed[0]
     assert after.sum() > 1500 and np.all(r["closed_circle"][after] == 1)
@@ -95,4 +95,4 @@ def test_accumulation_while_sliding_then_persistent_contact_on_the_circle(billia
     assert np.ptp(energy) < 1e-11
     np.testing.assert_allclose(r["lambda_circle"][after], x + vx ** 2 + vy ** 2, atol=1e-9)
     assert np.ptp(y) > 0.5                                   # it really slides, far along the circle
-    assert not any(t > closed[0] for t, _ in r.events)
+    assert not any(t > closed[0] for t, *_ in r.events)

@@ -154,7 +154,7 @@ def test_juggling_through_target_points():
     r = sc.run()
     checks = sc.evaluate(r)
     assert all(c.passed for c in checks), [str(c) for c in checks]
-    impacts = [t for t, c, k in r.events if k == "impact"]
+    impacts = [t for t, c, k, _ in r.events if k == "impact"]
     assert len(impacts) == 11 and r["plant.impacts"][-1] == 11       # the first strike and ten targets
     block = sc.data["components"]["controller"]["parameters"]
     rows = [np.flatnonzero(r.time == t)[-1] for t in impacts[1:]]

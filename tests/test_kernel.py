@@ -115,7 +115,7 @@ def test_persistent_contact_on_two_contacts_then_detachment(open_fmu, seed):
         fmu.set(f"F{i + 1}", F0[i])
         fmu.set_input_derivative(f"F{i + 1}", 1, F1[i])
     r2 = simulate_plant(fmu, t_ramp + 1.5, 0.05)
-    detach = [t for t, kind in r2.events if kind == "detachment"]
+    detach = [t for t, _, kind, _ in r2.events if kind == "detachment"]
     assert len(detach) == 1 and abs(detach[0] - (t_ramp + 1.0)) < 1e-9
     before = r2.time < t_ramp + 1.0 - 1e-9
     np.testing.assert_allclose(r2["lambda_c1"][before], 1.0 - (r2.time[before] - t_ramp), atol=1e-9)
@@ -152,8 +152,8 @@ def test_accumulation_under_a_tiny_pull_closes_at_the_closed_form_time(open_fmu,
     interval: the only communication points are the located events (a grid: the test below)."""
     fmu, t_inf, lam = tiny_pull_probe(open_fmu, seed, a, h0)
     r = simulate_plant(fmu, 1.5 * t_inf, 1.5 * t_inf)
-    kinds = [kind for _, kind in r.events]
-    closed = [t for t, kind in r.events if kind == "contact closed"]
+    kinds = [kind for _, _, kind, _ in r.events]
+    closed = [t for t, _, kind, _ in r.events if kind == "contact closed"]
     assert len(closed) == 1 and abs(closed[0] - t_inf) < 1e-12 * t_inf
     assert kinds.count("detachment") == 0 and kinds[-1] == "contact closed" and kinds.count("impact") >= 3
     assert r["gap_c1"].min() >= -1e-12 * h0 and np.all(r["lambda_c1"] >= 0.0)
@@ -168,9 +168,9 @@ def test_a_grid_point_inside_gap_tol_does_not_strike_early(open_fmu):
     a, h0, e = 1e-5, 1e-9, 0.7
     fmu, t_inf, _ = tiny_pull_probe(open_fmu, 0, a, h0, e)
     r = simulate_plant(fmu, 1.5 * t_inf, t_inf / 200)
-    closed = [t for t, kind in r.events if kind == "contact closed"]
+    closed = [t for t, _, kind, _ in r.events if kind == "contact closed"]
     assert len(closed) == 1 and abs(closed[0] - t_inf) < 1e-9 * t_inf
-    impacts = np.array([t for t, kind in r.events if kind == "impact"])
+    impacts = np.array([t for t, _, kind, _ in r.events if kind == "impact"])
     assert len(impacts) >= 4
     t1, v1 = np.sqrt(2 * h0 / a), np.sqrt(2 * a * h0)
     expected = t1 + np.concatenate([[0.0], np.cumsum(2 * v1 * e ** np.arange(1, len(impacts)) / a)])

@@ -60,7 +60,7 @@ def test_time_events_of_a_block_are_communication_points(tmp_path, fmus):
         i = np.flatnonzero(r.time == te)[-1]
         assert abs(r["ball.h"][i] - (100.0 - G * te ** 2 / 2)) < 1e-12
     assert r["clock.n"][-1] == 3
-    assert [(t, k) for t, c, k in r.events] == [(0.123, "time"), (0.456, "time"), (0.789, "time")]
+    assert [(t, k) for t, c, k, _ in r.events] == [(0.123, "time"), (0.456, "time"), (0.789, "time")]
 
 
 FOREIGN = """
@@ -278,7 +278,7 @@ def test_cli_run_check_and_errors(tmp_path, fmus):
     assert data.dtype.names[0] == "time" and "plant.x" in data.dtype.names and "controller.error" in data.dtype.names
     assert (tmp_path / "plots" / "billiard_pentagon_xy.png").stat().st_size > 10_000
     log = (tmp_path / "pent.events.csv").read_text().splitlines()
-    assert log[0] == "time,component,kind" and sum(",plant,impact" in line for line in log) == 12
+    assert log[0] == "time,component,kind,contact" and sum(",plant,impact," in line for line in log) == 12
     assert cli("check", pent).returncode == 0
     shutil.copytree(ROOT / "scenarios" / "reference", tmp_path / "reference")
     failing = tmp_path / "coarse.toml"

@@ -60,7 +60,7 @@ def test_time_event_one_ulp_after_a_grid_point_is_delivered_once_at_its_time(tmp
     r = master.run(sc.start, sc.stop)
     clock = master.components["clock"].block
     assert [t for t, *_ in clock.seen] == [3.0]
-    assert [(t, k) for t, c, k in r.events] == [(3.0, "time")]
+    assert [(t, k) for t, c, k, _ in r.events] == [(3.0, "time")]
 
 
 def test_time_event_at_the_start_time_is_an_event(tmp_path, fmus):
@@ -82,7 +82,7 @@ def test_impact_within_the_coincidence_of_a_time_event_is_one_event_point(tmp_pa
     seen = master.components["clock"].block.seen
     assert len(seen) == 1
     t, events, y = seen[0]
-    assert abs(t - t1) <= 1e-9 and set(events) == {("ball", "impact"), ("clock", "time")}
+    assert abs(t - t1) <= 1e-9 and {(e.component, e.kind) for e in events} == {("ball", "impact"), ("clock", "time")}
     assert np.sum(np.abs(r.time - t1) < 1e-9) == 2          # the samples before and after it
 
 
@@ -113,7 +113,7 @@ def test_foreign_fmu_crossing_is_an_event_point(tmp_path, fmus):
     sc = scenario(tmp_path, FOREIGN.replace("STOP", "0.6").replace("STEP", "0.05"))
     r = sc.run()
     t1 = np.sqrt(2 / G)
-    crossings = [t for t, c, k in r.events if c == "ball" and k == "crossing of h"]
+    crossings = [e.t for e in r.events if e.component == "ball" and e.kind == "crossing" and e.contact == "h"]
     assert len(crossings) == 1 and 0 <= crossings[0] - t1 <= 1e-9
     assert list(r.side[np.abs(r.time - crossings[0]) < 1e-15]) == [-1, 1]
 
@@ -126,7 +126,7 @@ def test_foreign_fmu_crossing_at_the_end_of_a_step_leaves_it_at_the_step_end(tmp
     sc = scenario(tmp_path, FOREIGN.replace("STOP", repr(float(12 * step))).replace("STEP", repr(float(step))))
     r = sc.run()
     assert r.time[-1] == pytest.approx(12 * step)
-    crossings = [t for t, c, k in r.events if k == "crossing of h"]
+    crossings = [e.t for e in r.events if e.kind == "crossing" and e.contact == "h"]
     assert len(crossings) == 1 and abs(crossings[0] - t1) < 1e-9
 
 
@@ -138,7 +138,7 @@ def test_accumulation_policy_locates_the_first_impacts_not_each(tmp_path, fmus):
     t_inf = 9 * np.sqrt(2 / G)
     for r in (every, sparse):
         assert r["ball.impacts"][-1] == 52 and abs(r["ball.t_event"][-1] - t_inf) < 1e-9
-    located = lambda r: [t for t, _, k in r.events if k == "impact"]
+    located = lambda r: [t for t, _, k, _ in r.events if k == "impact"]
     assert len(located(every)) == 52
     assert 5 < len(located(sparse)) < 30 and sparse.rollbacks < every.rollbacks
     assert abs(located(sparse)[0] - np.sqrt(2 / G)) < 1e-12
@@ -148,7 +148,7 @@ def test_accumulation_policy_still_locates_where_the_contact_closes(tmp_path, fm
     t_inf = 9 * np.sqrt(2 / G)
     for step in ("0.01", "0.1"):
         r = scenario(tmp_path, ACCUMULATING_BALL.replace("MIN", "0.05").replace("STEP", step)).run()
-        closed = [t for t, c, k in r.events if k == "contact closed"]
+        closed = [t for t, c, k, _ in r.events if k == "contact closed"]
         assert len(closed) == 1 and abs(closed[0] - t_inf) < 1e-9, step
         assert np.any(np.abs(r.time - t_inf) < 1e-9), step
 
@@ -188,7 +188,7 @@ def test_a_contact_that_new_inputs_open_is_an_event_at_that_communication_point(
     master.record_pre_events = pre_events
     r = master.run(sc.start, sc.stop)
     assert master.components["lift"].block.seen == [0.5]
-    assert [(t, c, k) for t, c, k in r.events if k != "time"] == [(0.5, "ball", "detachment")]
+    assert [(t, c, k) for t, c, k, _ in r.events if k != "time"] == [(0.5, "ball", "detachment")]
     at = np.flatnonzero(r.time == 0.5)
     assert list(r.side[at]) == ([-1, 1] if pre_events else [1])
     assert r["lift.F"][at[-1]] == 29.43

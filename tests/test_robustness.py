@@ -32,7 +32,7 @@ def test_lift_off_under_any_ramp_and_step(ball, m, k, step):
     ball.set_input_derivative("F", 1, k)
     t_lift = ta + m * G / k
     r = simulate_plant(ball, t_lift + 1.0, step)
-    detach = [t for t, kind in r.events if kind == "detachment"]
+    detach = [t for t, _, kind, _ in r.events if kind == "detachment"]
     assert len(detach) == 1 and abs(detach[0] - t_lift) < 1e-9
     assert abs(ball.get("h") - k / (6 * m)) < 1e-9 * max(1.0, k / m)
 
@@ -62,11 +62,11 @@ def test_release_and_landing_inside_one_step(ball):
         ball.set_input_derivative("F", 2, -B)
         results.append(simulate_plant(ball, 1.5, step))
     for r in results:
-        kinds = [k for _, k in r.events]
+        kinds = [k for _, _, k, _ in r.events]
         assert kinds == ["detachment", "impact", "contact closed"] and r["impacts"][-1] == 1
     t_lift = tc - np.sqrt(2 * A / B)
     for r in results:
-        assert abs([t for t, k in r.events if k == "detachment"][0] - t_lift) < 1e-9
+        assert abs([t for t, _, k, _ in r.events if k == "detachment"][0] - t_lift) < 1e-9
     assert abs(results[0].impact_times()[0] - results[1].impact_times()[0]) < 1e-9
 
 
@@ -75,7 +75,7 @@ def test_accumulation_closes_with_a_negative_start_time(open_fmu):
     ball.initialize(parameters={"e": 0.8}, start_time=-10.0)
     r = simulate_plant(ball, -4.0, 0.01)
     t_inf = -10.0 + np.sqrt(2 / G) * 9     # t1 + 2 v1 / (g (1 - e)) = 9 t1 for e = 0.8
-    closed = [t for t, k in r.events if k == "contact closed"]
+    closed = [t for t, _, k, _ in r.events if k == "contact closed"]
     assert len(closed) == 1 and abs(closed[0] - t_inf) < 1e-9
     assert ball.get("in_contact")
 
@@ -181,4 +181,4 @@ def test_a_second_run_from_the_state_left_logs_no_stale_impact(ball):
     ball.set("F", 0.0)
     ball.set_input_derivative("F", 1, 20.0)
     r = simulate_plant(ball, 4.0, 0.01)
-    assert [k for _, k in r.events] == ["detachment"]
+    assert [k for _, _, k, _ in r.events] == ["detachment"]

@@ -203,8 +203,8 @@ def test_transition_phase_accumulates_impacts_that_end_at_a_finite_t_inf(fmus):
     r = sc.run()
     checks = sc.evaluate(r)
     assert all(c.passed for c in checks), [str(c) for c in checks]
-    impacts = np.array([t for t, c, k in r.events if c == "arm" and k == "impact"])
-    closed = [t for t, c, k in r.events if c == "arm" and k == "contact closed"]
+    impacts = np.array([t for t, c, k, _ in r.events if c == "arm" and k == "impact"])
+    closed = [t for t, c, k, _ in r.events if c == "arm" and k == "contact closed"]
     dt = np.diff(impacts)
     np.testing.assert_allclose(dt[-10:] / dt[-11:-1], 0.7, rtol=1e-3)
     t_inf = r["pd.t_inf"][-1]
@@ -271,7 +271,7 @@ def test_take_off_happens_where_claim_4_says_and_never_comes_back(fmus):
     checks = sc.evaluate(r)
     assert all(c.passed for c in checks), [str(c) for c in checks]
     assert r["arm.lambda"].min() >= 0.0
-    (t_d,) = [t for t, c, k in r.events if c == "arm" and k == "detachment"]
+    (t_d,) = [t for t, c, k, _ in r.events if c == "arm" and k == "detachment"]
     grid = (r.side <= 0) & (r.time > 2.0) & (r.time <= t_d + 1e-12)   # with the sample before the event at t_d
     b = r["pd.b"][grid]
     assert np.all(b[:-1] < 0) and b[-1] > 0

@@ -176,15 +176,23 @@ static double dopri_step(const FmuState *s, double t, double h, const double *y,
 
 /* ---------------------------------------------------------------- events and contacts */
 
-static void record_event(FmuState *s, int kind, double t) {
+/* Reports an event of `kind` on contact j at t (cosim/contract.py says how): counted, and kept in
+ * the contact masks of the step's start, of its first event instant after the start, and of its
+ * last event instant. */
+static void record_event(FmuState *s, int kind, int j, double t) {
     MechState *m = &s->model;
+    unsigned bit = 1u << j;
+    if (m->step_events == 0 || t != m->t_event) memset(m->last_contacts, 0, sizeof m->last_contacts);
     m->t_event = t;
-    m->event_kind = kind;
+    m->last_contacts[kind - 1] |= bit;
     m->step_events++;
     /* events at the step's start happened at a communication point: the master need not find them */
-    if (t > m->t_step_start && !m->step_has_inner) {
+    if (t == m->t_step_start) {
+        m->start_contacts[kind - 1] |= bit;
+    } else if (!m->step_has_inner || t == m->t_step_event) {
         m->step_has_inner = 1;
         m->t_step_event = t;
+        m->first_contacts[kind - 1] |= bit;
     }
 }
 
@@ -270,9 +278,9 @@ static int decide_contacts(FmuState *s, double t, Message *err) {
         m->closed[j] = lam[i] > 1e-12 * (1.0 + scale);
         if (was && !m->closed[j]) {
             m->t_close[j] = INFINITY;
-            record_event(s, EV_DETACHED, t);
+            record_event(s, EV_DETACHED, j, t);
         } else if (!was && m->closed[j]) {
-            record_event(s, EV_CLOSED, t);
+            record_event(s, EV_CLOSED, j, t);
         }
     }
     if (!project(s, t)) { message_set(err, "the closed contacts are dependent at t = %.17g s", t); return 0; }
@@ -297,15 +305,17 @@ static int impact(FmuState *s, double t, Message *err) {
     MechState *m = &s->model;
     Eval ev;
     if (!evaluate_unconstrained(s, t, &ev, err)) return 0;
-    int act[NC], na = 0, approaching = 0;
+    int act[NC], na = 0, approaching = 0, struck[NC];
     double e[NC], w[NC];
     for (int j = 0; j < NC; j++) {
         w[j] = dot(NQ, &ev.W[j * NQ], m->v);
         if (m->closed[j] || ev.f[j] <= gap_tol(s)) {
             e[na] = restitution(s, j);
             act[na++] = j;
-            approaching |= !m->closed[j] && w[j] < -VEL_TOL;
         }
+        /* the impact is on the open contacts that approach; closed ones only carry its reaction */
+        struck[j] = !m->closed[j] && ev.f[j] <= gap_tol(s) && w[j] < -VEL_TOL;
+        approaching |= struck[j];
     }
     if (!approaching) return decide_contacts(s, t, err);
     double P[NC], vp[NQ];
@@ -345,7 +355,8 @@ static int impact(FmuState *s, double t, Message *err) {
         }
     }
     m->impacts++;
-    record_event(s, EV_IMPACT, t);
+    for (int j = 0; j < NC; j++)
+        if (struck[j]) record_event(s, EV_IMPACT, j, t);
     return decide_contacts(s, t, err);
 }
 
@@ -357,7 +368,7 @@ static int settle(FmuState *s, double t, int located, Message *err) {
     for (int j = 0; j < NC; j++) {
         if (m->t_close[j] <= t + 1e-15 * (1.0 + fabs(t))) {
             m->t_close[j] = INFINITY;
-            record_event(s, EV_CLOSED, t);
+            record_event(s, EV_CLOSED, j, t);
         }
     }
     Eval ev;
@@ -554,6 +565,9 @@ int model_do_step(FmuState *s, double t_end, Message *err) {
     m->step_events = 0;
     m->step_has_inner = 0;
     m->t_step_start = t;
+    memset(m->start_contacts, 0, sizeof m->start_contacts);
+    memset(m->first_contacts, 0, sizeof m->first_contacts);
+    memset(m->last_contacts, 0, sizeof m->last_contacts);
     if (!settle(s, t, -1, err)) return 0;
     while (t < t_end) {
         double t_stop = t_end;
@@ -642,8 +656,11 @@ int model_initialize(FmuState *s, Message *err) {
         }
     }
     if (!decide_contacts(s, s->time, err)) return 0;
+    /* what initialization decided is the initial state, not an event of a step */
     m->step_events = 0;
-    m->event_kind = EV_NONE;
+    memset(m->start_contacts, 0, sizeof m->start_contacts);
+    memset(m->first_contacts, 0, sizeof m->first_contacts);
+    memset(m->last_contacts, 0, sizeof m->last_contacts);
     return 1;
 }
 
@@ -677,8 +694,13 @@ void model_outputs(FmuState *s) {
     s->r[R_T_EVENT] = m->t_event;
     s->r[R_T_STEP_EVENT] = m->step_has_inner ? m->t_step_event : s->time;
     s->z[Z_IMPACTS] = m->impacts;
-    s->z[Z_EVENT_KIND] = m->event_kind;
     s->z[Z_STEP_EVENTS] = m->step_events;
+    static const int start_masks[] = Z_STEP_START_MASKS, first_masks[] = Z_STEP_FIRST_MASKS, last_masks[] = Z_STEP_LAST_MASKS;
+    for (int k = 0; k < N_EVENT_KINDS; k++) {
+        s->z[start_masks[k]] = (int)m->start_contacts[k];
+        s->z[first_masks[k]] = (int)m->first_contacts[k];
+        s->z[last_masks[k]] = (int)m->last_contacts[k];
+    }
 #if HAS_PLANT_OUTPUTS
     plant_outputs(s->r, m->q, m->v);
 #endif

@@ -3,8 +3,7 @@
 #ifndef COSIM_KERNEL_STATE_H
 #define COSIM_KERNEL_STATE_H
 
-/* kinds of event, as reported in the `event_kind` output */
-enum { EV_NONE = 0, EV_IMPACT = 1, EV_CLOSED = 2, EV_DETACHED = 3 };
+#include "contract.h"   /* the event kinds and the outputs that report them */
 
 typedef struct {
     double q[NQ], v[NQ];
@@ -12,12 +11,14 @@ typedef struct {
     int closed[NC];          /* contact held by the acceleration-level LCP */
     double t_close[NC];      /* end of a summed accumulation of impacts, INFINITY if none pending */
     int impacts;
-    double t_event;
-    int event_kind;
+    double t_event;          /* the last event */
     int step_events;         /* events in the last doStep, including any at its start */
     double t_step_start;
     double t_step_event;     /* first event after the start of the last doStep, or its end */
     int step_has_inner;
+    /* per kind (code - 1), the contacts (bit j) with such an event at the start of the last doStep,
+     * at its first event instant after the start (t_step_event) and at its last one (t_event) */
+    unsigned start_contacts[N_EVENT_KINDS], first_contacts[N_EVENT_KINDS], last_contacts[N_EVENT_KINDS];
     double v_pre[NQ];        /* velocities just before the last impact */
     double impulse[NC];      /* impulses of the last impact */
     double t_loop;           /* guard against a loop of events that makes no progress in time */

@@ -3,7 +3,8 @@
 #ifndef COSIM_LINALG_H
 #define COSIM_LINALG_H
 
-#define KMAX 16
+#include "contract.h"
+#define KMAX MAX_CONTACTS
 
 /* A = L L^T in place (lower triangle holds L). Returns 0, or -1 if A is not SPD. */
 int chol_factor(int n, double *A);

@@ -61,7 +61,7 @@ there (but a detachment, see below). The events:
     its reaction (the master does the same for an event at a step's very start);
   - time events: block.next_event(t_k), at the first grid point t_{k+1} >= next_event (all of the
     scenario's time events lie on the grid, where the master steps exactly to them; a time event
-    is given as ("pd", "time"), the master's form, which the supervisor ignores but for the time).
+    is given as a time event of "pd", the master's form, which the supervisor ignores but for the time).
 What differs from the production run, by construction, and is O(h): the impacts are seen at the
 end of their step, not at their located instant; the production master also re-samples the law
 at every located impact inside a step (the torque jumps there), this loop only at t_k; the
@@ -78,6 +78,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from cosim.contract import Event, EventKind
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = ROOT / "scenarios" / "arm_cyclic_pdplus.toml"
@@ -227,7 +229,7 @@ def simulate(h: float | None = None, stop: float = 22.0, close_accel: float = CL
         return {"theta1": s[0], "theta2": s[1], "omega1": s[2], "omega2": s[3], "lambda": lam}
 
     block.start(0.0)
-    block.event(0.0, [("master", "start")], inputs(s, lam_in))
+    block.event(0.0, [Event(0.0, "master", EventKind.START)], inputs(s, lam_in))
     rec = {k: [] for k in ("time", "y", "x", "vy", "lam", "phase", "V", "lambda_d")}
     events = []
     closed, prev_P, run_from, closings = False, 0.0, math.nan, []
@@ -244,8 +246,9 @@ def simulate(h: float | None = None, stop: float = 22.0, close_accel: float = CL
             # at a step's very start is an event point there), the block reacts at t_k and the
             # step is taken again with its reaction
             closed = False
-            events.append((t, "arm", "detachment"))
-            block.event(t, [("arm", "detachment")], u)
+            detached = Event(t, "arm", EventKind.DETACHED, "ground")
+            events.append(detached)
+            block.event(t, [detached], u)
             out = block.output(t, u)
             s1, P = arm.step(s, (out["tau1"], out["tau2"]), h)
         te = block.next_event(t)
@@ -263,22 +266,23 @@ def simulate(h: float | None = None, stop: float = 22.0, close_accel: float = CL
         here = []
         if P > 0.0 and not closed:
             if prev_P == 0.0:
-                here.append(("arm", "impact"))
+                here.append(("arm", EventKind.IMPACT, "ground"))
                 run_from = t1
             elif abs(U1) <= v_close:
-                here.append(("arm", "contact closed"))
+                here.append(("arm", EventKind.CLOSED, "ground"))
                 closings.append((run_from, t1))
                 closed = True
                 n_found += 1
         if te <= t1 + eps:
-            here.append(("pd", "time"))
+            here.append(("pd", EventKind.TIME, None))
         prev_P = P
         s, lam_in = s1, P / h
         if here:
             # a time event on the grid is given its own time, as the master steps exactly to it
-            t_ev = max(t1, te) if ("pd", "time") in here and abs(te - t1) <= eps else t1
-            events += [(t_ev, c, kind) for c, kind in here]
-            block.event(t_ev, here, inputs(s, lam_in))
+            t_ev = max(t1, te) if ("pd", EventKind.TIME, None) in here and abs(te - t1) <= eps else t1
+            found = [Event(t_ev, c, kind, contact) for c, kind, contact in here]
+            events += found
+            block.event(t_ev, found, inputs(s, lam_in))
         k += 1
         if until_closed is not None and n_found >= until_closed:
             break

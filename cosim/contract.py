@@ -1,0 +1,179 @@
+"""The event contract between the nonsmooth kernel (C) and the master (Python), declared once.
+
+What the kernel reports about the events of a ``doStep``, how the master reads it, and the
+limits and tolerances both sides share are written down here and nowhere else: ``cosim build``
+generates the C header ``contract.h`` from this module (:func:`c_header`), :mod:`cosim.spec`
+adds the event outputs to every plant from :data:`STEP_OUTPUTS` and :func:`contact_mask_outputs`,
+and :mod:`cosim.components` reads them back by the same names.
+
+An event is an :class:`Event` ``(t, component, kind, contact)``:
+
+- the kernel's kinds (:data:`KERNEL_KINDS`): an impact on a contact, a contact closed (persistent
+  contact begins: after an impact with e = 0, or at the end of an accumulation of impacts), a
+  detachment (the contact LCP lets a closed contact go);
+- the master's kinds: the crossing of a declared indicator output of a foreign FMU (``contact``
+  names the indicator), a time event announced by a component, the start of a run.
+
+FMI 2.0 has no way for an FMU to return early at an event, so a plant FMU tells the master
+what happened in its last ``doStep`` through discrete outputs (:data:`STEP_OUTPUTS`): the number
+of events, the time of the first one after the step's start, the time of the last one, and for
+each kernel kind three masks of contacts (bit j for the j-th contact of the spec): the contacts
+that had such an event at the step's start, at its first event instant after the start, and at
+its last event instant. The master steps to the first event inside a step and so meets every
+event at a step's start or end: two kinds at one instant on two contacts are two events, never
+merged. A step the master does not cut at its events (a fixed grid, or an accumulation stepped
+over) reports its first and last event instants exactly, and counts the events between them.
+
+The pre-event convention: at an impact the kernel keeps the velocities just before it in the
+outputs ``<v>_pre`` (:data:`PRE_SUFFIX`); the master records them on the row before the event.
+"""
+from __future__ import annotations
+
+import enum
+import xml.etree.ElementTree as ET
+from pathlib import Path
+from typing import NamedTuple
+from xml.sax.saxutils import quoteattr
+
+
+class EventKind(enum.StrEnum):
+    """What happened. The values are what scenario files and event logs say."""
+    IMPACT = "impact"
+    CLOSED = "contact closed"
+    DETACHED = "detachment"
+    CROSSING = "crossing"
+    TIME = "time"
+    START = "start"
+
+
+class Event(NamedTuple):
+    """One event: its time, the component it happened in, its kind, and the contact (for a
+    plant's kernel events) or the indicator output (for a crossing), else None."""
+    t: float
+    component: str
+    kind: EventKind
+    contact: str | None = None
+
+    def __str__(self) -> str:
+        where = f" on {self.contact}" if self.contact else ""
+        return f"{self.kind}{where} of {self.component} at t = {self.t:.17g} s"
+
+
+class KernelKind(NamedTuple):
+    kind: EventKind
+    code: int            # the C enum value (EV_<C_NAME>)
+    c_name: str
+    plural: str          # in the names of the contact-mask outputs
+
+
+# the kinds the kernel reports, in the order of their C codes
+KERNEL_KINDS = (
+    KernelKind(EventKind.IMPACT, 1, "IMPACT", "impacts"),
+    KernelKind(EventKind.CLOSED, 2, "CLOSED", "closings"),
+    KernelKind(EventKind.DETACHED, 3, "DETACHED", "detachments"),
+)
+
+PRE_SUFFIX = "_pre"
+MAX_CONTACTS = 16            # the LCP solver's largest system (KMAX), and the bits of a contact mask
+# the instants of a step whose events are reported per contact: its start, the first event instant
+# after its start (t_step_event), and its last event instant (t_event)
+WHEN = ("start", "first", "last")
+
+
+class StepOutput(NamedTuple):
+    name: str
+    type: str                # FMI 2.0 type
+    c_name: str | None       # the kernel's name for its index in the FmuState array of its type
+    unit: str | None
+    description: str
+
+
+STEP_OUTPUTS = (
+    StepOutput("t_event", "Real", "R_T_EVENT", "s",
+               "time of the last event (impact, contact closed, detachment)"),
+    StepOutput("t_step_event", "Real", "R_T_STEP_EVENT", "s",
+               "time of the first event after the start of the last doStep (its end if none)"),
+    StepOutput("impacts", "Integer", "Z_IMPACTS", None,
+               "number of impacts so far (a summed accumulation counts the impacts simulated before it)"),
+    StepOutput("step_events", "Integer", "Z_STEP_EVENTS", None,
+               "number of events in the last doStep, at its start included"),
+)
+
+
+def mask_output(when: str, kernel_kind: KernelKind) -> str:
+    """Name of the output holding the contacts that had an event of this kind at `when`."""
+    return f"step_{when}_{kernel_kind.plural}"
+
+
+def contact_mask_outputs() -> list[StepOutput]:
+    """The per-kind contact masks at the three instants of a step (:data:`WHEN`)."""
+    instant = {"start": "at the start of the last doStep",
+               "first": "at the first event instant after the start of the last doStep (t_step_event)",
+               "last": "at the last event instant of the last doStep (t_event)"}
+    return [StepOutput(mask_output(w, k), "Integer", None, None,
+                       f"contacts with a {k.kind.value} {instant[w]} (bit j: contact j of the spec)")
+            for w in WHEN for k in KERNEL_KINDS]
+
+
+EVENT_OUTPUT_NAMES = tuple(o.name for o in STEP_OUTPUTS) + tuple(o.name for o in contact_mask_outputs())
+
+# The kernel's tolerances, parameters of every plant (name, default, unit, description).
+KERNEL_PARAMETERS = (
+    ("rtol", 1e-10, "1", "relative tolerance of the Dormand-Prince 5(4) integrator"),
+    ("atol", 1e-12, "1", "absolute tolerance of the integrator"),
+    ("gap_tol", 1e-11, "m", "a contact with a gap below this touches (simultaneous impacts, closing)"),
+    ("zeno_gap", 1e-10, "m", "an accumulation of impacts is summed once the next bounce would rise less than this"),
+)
+
+# The time within which the kernel places an event that the master asked it to step to: a
+# root located on another step's dense output lands within ~2e-15 (1 + |t|) s of it.
+EVENT_TIME_TOL = 1e-12
+
+
+def at_instant(t: float, t_event: float) -> bool:
+    """Whether an event the kernel reports at t_event is the one at t (to its precision)."""
+    return abs(t - t_event) <= EVENT_TIME_TOL * max(1.0, abs(t))
+
+
+def contacts_in(mask: int, names: tuple[str, ...]) -> list[str]:
+    """The contacts whose bits are set in a contact mask."""
+    return [name for j, name in enumerate(names) if mask >> j & 1]
+
+
+# The contacts of a plant, in the order of the bits of its masks, travel in the modelDescription
+# as a vendor annotation (FMI 2.0 Sec. 2.2.6): <Tool name="cosim"><Contacts><Contact name="floor"/>
+ANNOTATION_TOOL = "cosim"
+
+
+def contacts_annotation(names: list[str]) -> list[str]:
+    """The lines of modelDescription.xml that name a plant's contacts (inside fmiModelDescription)."""
+    return ["  <VendorAnnotations>", f'    <Tool name="{ANNOTATION_TOOL}">', "      <Contacts>",
+            *(f"        <Contact name={quoteattr(n)}/>" for n in names), "      </Contacts>", "    </Tool>",
+            "  </VendorAnnotations>"]
+
+
+def read_contacts(model_description: Path) -> tuple[str, ...]:
+    """The contact names a plant FMU's modelDescription.xml declares (empty if none)."""
+    root = ET.parse(model_description).getroot()
+    tool = root.find(f"VendorAnnotations/Tool[@name='{ANNOTATION_TOOL}']")
+    return tuple(c.get("name") for c in tool.iterfind("Contacts/Contact")) if tool is not None else ()
+
+
+def c_header() -> str:
+    """contract.h: the kinds and the masks as the kernel writes them."""
+    lines = ["/* Generated by cosim build from cosim/contract.py: do not edit. */",
+             "#ifndef COSIM_CONTRACT_H", "#define COSIM_CONTRACT_H", "",
+             "/* kinds of kernel event (the index of each kind's contact masks is its code - 1) */",
+             "enum { EV_NONE = 0, " + ", ".join(f"EV_{k.c_name} = {k.code}" for k in KERNEL_KINDS) + " };",
+             f"#define N_EVENT_KINDS {len(KERNEL_KINDS)}",
+             f"#define MAX_CONTACTS {MAX_CONTACTS}", ""]
+    lines.append("/* the kernel's names for the indices of its tolerances and of the outputs of a step (the build"
+                 " makes V_<name> and Z_<name>) */")
+    lines += [f"#define R_{name.upper()} V_{name}" for name, *_ in KERNEL_PARAMETERS]
+    prefix = {"Real": "V_", "Integer": "Z_"}
+    lines += [f"#define {o.c_name} {prefix[o.type]}{o.name}" for o in STEP_OUTPUTS]
+    for w in WHEN:
+        codes = ", ".join(f"Z_{mask_output(w, k)}" for k in KERNEL_KINDS)
+        lines.append(f"#define Z_STEP_{w.upper()}_MASKS {{{codes}}}")
+    lines += ["", "#endif", ""]
+    return "\n".join(lines)

@@ -1,0 +1,146 @@
+"""The master's contract with its components, in numbers: a foreign FMU's indicator crossing and
+a block's time events in one run, FMU states the caller owns, a record that shows the values that
+acted, a block's outputs computed once per communication point, and a block that fails named
+with the time and the connection it feeds.
+
+Each test says in a comment why it fails on the code before the rewrite of the master, the
+components and the event contract. The new exception cosim.errors.SimulationError is imported
+inside the tests that need it, so that the others run without it.
+"""
+import math
+import re
+
+import numpy as np
+import pytest
+
+from blocks import Clock, SampledGain
+from conftest import write_scenario
+from cosim.components import BlockComponent, FMUComponent
+from cosim.contract import EventKind
+from cosim.master import Connection, Master
+
+
+def feedback_loop(open_fmu, h0: float, k: float, step: float, stop: float):
+    """BouncingBall (e = 0.5) pushed by F = k h, h sampled by a SampledGain block; both ends of both
+    connections recorded. Returns the master and its result."""
+    comps = {"ball": FMUComponent("ball", open_fmu("BouncingBall"), {"h0": h0, "e": 0.5}),
+             "gain": BlockComponent("gain", SampledGain(k=k))}
+    connections = [Connection("ball.h", "gain.y", "connections[0]"), Connection("gain.u", "ball.F", "connections[1]")]
+    master = Master(comps, connections, step, record=["ball.h", "gain.y", "gain.u", "ball.F"])
+    return master, master.run(0.0, stop)
+
+
+def test_indicator_crossing_and_time_events_in_one_run(open_fmu):
+    """CompliantBall dropped from h0 crosses h = 0 at sqrt(2 h0 / g) (free fall: its RK4 is exact);
+    the Clock's three time events, one of them 4.5 ms after the touchdown, are logged at their times."""
+    # fails today: IndexError in FMUComponent.event_inside (master.py probes the coincidence after
+    # a time event with {} as the indicator values before the probe step)
+    h0, g, times = 1.0, 9.81, (0.123, 0.456, 0.789)
+    ball = FMUComponent("ball", open_fmu("CompliantBall"), {"h0": h0, "g": g}, indicators={"h": -1})
+    master = Master({"ball": ball, "clock": BlockComponent("clock", Clock(times=times))}, [], 0.05,
+                    record=["ball.h", "clock.n"])
+    r = master.run(0.0, 0.8)
+    crossings = [e for e in r.events if e.kind == EventKind.CROSSING]
+    assert [(e.component, e.contact) for e in crossings] == [("ball", "h")]
+    assert abs(crossings[0].t - math.sqrt(2 * h0 / g)) <= ball.indicator_tol
+    clock_events = [(e.t, e.contact) for e in r.events if e.component == "clock" and e.kind == EventKind.TIME]
+    assert clock_events == [(t, None) for t in times]
+    assert r["clock.n"][-1] == 3
+
+
+def test_states_are_snapshots_the_caller_owns(open_fmu):
+    """A state taken at 0.1 s survives a second one taken at 0.3 s: each restores its own h, v."""
+    # fails today: AssertionError, set_state(s1) gives h, v at 0.3 s (get_state returns the
+    # component's one rollback buffer, which the second call overwrites); free_state is new
+    ball = FMUComponent("ball", open_fmu("BouncingBall"))
+    read = ball.reader(["h", "v"])
+    ball.initialize(0.0)
+    ball.step(0.0, 0.1)
+    at_01, s1 = read(), ball.get_state()
+    ball.step(0.1, 0.2)
+    at_03, s2 = read(), ball.get_state()
+    ball.set_state(s1)
+    assert read() == at_01
+    ball.set_state(s2)
+    assert read() == at_03
+    ball.free_state(s1)
+    ball.free_state(s2)
+
+
+def test_recorded_block_output_is_the_input_it_applied(open_fmu):
+    """F = -0.5 h with h sampled, on a ball dropped from 1 m that hits the floor near 0.44 s: at
+    every row (grid points, both sides of the impact) the recorded gain.u is the ball's input F."""
+    # fails today: AssertionError, gain.u and ball.F differ by up to 0.18 N at grid points (setting
+    # the sampled input gain.y after ball.F was set throws the cached outputs away: the record shows
+    # k h(t), the ball got k h(t - step)
+    _, r = feedback_loop(open_fmu, h0=1.0, k=-0.5, step=0.1, stop=0.6)
+    np.testing.assert_array_equal(r["gain.u"], r["ball.F"])
+    assert [e.kind for e in r.events if e.component == "ball"] == [EventKind.IMPACT]
+
+
+def test_block_outputs_are_computed_once_per_communication_point(open_fmu):
+    """8 steps of 0.125 s, no event (the ball starts 100 m up): 9 points, 9 calls of output()."""
+    # fails today: AssertionError, 19 calls (1 at the start, 1 more after the start event, then 2
+    # per step: setting the sampled input gain.y throws the outputs computed for ball.F away and
+    # the record computes them again)
+    n = 8
+    master, r = feedback_loop(open_fmu, h0=100.0, k=-0.1, step=0.125, stop=1.0)
+    assert len(r.time) == n + 1 and not any(e.component == "ball" for e in r.events)
+    assert master.components["gain"].block.calls == n + 1
+
+
+# step 1/7 s: the block first fails at 4/7 s, a time that shows whether 6 digits are printed
+FAULTY = """
+connections = ["faulty.force -> ball.F"]
+[scenario]
+title = "a controller that fails"
+paper = "none"
+[time]
+stop = 1.0
+step = 0.14285714285714285
+[components.ball]
+fmu = "BouncingBall"
+parameters = { h0 = 100.0 }
+[components.faulty]
+block = "tests/blocks.py:BLOCK"
+parameters = { t_fail = 0.5 }
+"""
+T_FAIL = 4 * 0.14285714285714285
+
+
+def faulty_scenario(tmp_path, block: str):
+    """The FAULTY scenario with the given block of tests/blocks.py."""
+    return write_scenario(tmp_path, FAULTY.replace("BLOCK", block))
+
+
+def shows_time(message: str, t: float) -> bool:
+    """Whether the message prints t to at least 6 significant digits."""
+    half_unit = 0.5 * 10.0 ** (math.floor(math.log10(abs(t))) - 5)
+    numbers = re.findall(r"\d+\.\d+(?:[eE][-+]?\d+)?", message)
+    return any(abs(float(x) - t) <= half_unit for x in numbers)
+
+
+@pytest.mark.parametrize("block", ["RaisesAfter", "NaNAfter"])
+def test_a_failing_block_stops_the_run_naming_it(tmp_path, fmus, block):
+    # fails today: ImportError (no cosim.errors.SimulationError). Behind it: RaisesAfter's
+    # ZeroDivisionError escapes the master bare; NaNAfter's NaN reaches the ball and fails as
+    # FMUError "ball: fmi2SetReal failed: 'F' is nan ...", naming neither the block nor its output
+    from cosim.errors import SimulationError
+    sc = faulty_scenario(tmp_path, block)
+    with pytest.raises(SimulationError) as info:
+        sc.run()
+    message = str(info.value)
+    assert "faulty" in message and "force" in message, message
+    assert shows_time(message, T_FAIL), message
+    assert "connections[0]" in message or "faulty.force -> ball.F" in message, message
+
+
+def test_cosim_run_reports_a_failing_block_in_one_line(tmp_path, fmus, capsys):
+    # fails today: ZeroDivisionError, the block's exception escapes cosim.cli.main with its traceback
+    from cosim.cli import main
+    sc = faulty_scenario(tmp_path, "RaisesAfter")
+    status = main(["run", str(sc.path)])
+    err = capsys.readouterr().err
+    assert status != 0
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert "faulty" in err and shows_time(err, T_FAIL), err
