@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import abc
 import math
-from ctypes import byref
+from ctypes import CDLL, byref, c_double, c_size_t, c_void_p
 from dataclasses import dataclass
 from typing import Callable
 
@@ -30,6 +30,8 @@ from .block import Block
 from .contract import Event, EventKind
 from .errors import ConfigError, SimulationError
 from .fmu import FMU, FMUError
+
+TYPE_ORDER = ("Real", "Integer", "Boolean")
 
 
 @dataclass
@@ -68,6 +70,7 @@ class Component(abc.ABC):
     provides_derivatives: bool = False       # gives output derivatives
     reacts: bool = False                     # reacts to events (a block with an event method)
     held_outputs: bool = False               # outputs held between communication points (a block)
+    announces_time_events: bool = False      # next_time_event may be finite
     locating: bool = True                    # the master locates its events
     bracket_steps: int = 0                   # extra steps spent bracketing crossings
 
@@ -91,6 +94,9 @@ class Component(abc.ABC):
 
     def get(self, name: str) -> float:
         return self.reader([name])()[0]
+
+    def plan_reads(self, names: list[str]) -> None:
+        """The variables the master will read at every point (a component may prepare for them)."""
 
     def output_derivative(self, name: str) -> float | None:
         return None
@@ -132,7 +138,7 @@ class FMUComponent(Component):
                        for v in md.modelVariables if v.causality == "input"}
         self.outputs = {v.name: Port(v.name, getattr(v, "unit", None), None, v.type)
                         for v in md.modelVariables if v.causality == "output"}
-        self.has_time_events = "next_event_time" in self.outputs
+        self.announces_time_events = "next_event_time" in self.outputs
         self.can_interpolate_inputs = bool(md.coSimulation.canInterpolateInputs)
         self.provides_derivatives = (md.coSimulation.maxOutputDerivativeOrder or 0) >= 1
         self.indicators = dict(indicators or {})      # output name -> direction (-1, +1, 0)
@@ -143,17 +149,21 @@ class FMUComponent(Component):
         self._vr = {v.name: v.valueReference for v in md.modelVariables}
         self._types = {v.name: v.type for v in md.modelVariables}
         self._readers: dict[tuple, Callable] = {}
+        # the FMI functions as ctypes objects of our own, without argtypes: arguments made once
+        # (c_void_p, c_size_t, arrays) pass without conversion, at a third of the cost per call
+        self._fmi = CDLL(fmu.slave.dll._name)
+        self._c = c_void_p(fmu.slave.component)
         self._pool: list = []                     # freed state buffers, reused by get_state
         self.bracket_steps = 0
         self.native_events = all(n in self.outputs for n in contract.EVENT_OUTPUT_NAMES)
         if self.native_events:
             self._contacts = contract.read_contacts(fmu.unzipdir / "modelDescription.xml")
-            self._count = self.reader(["step_events"])
             masks = [(w, k.kind, contract.mask_output(w, k)) for w in contract.WHEN for k in contract.KERNEL_KINDS]
             self._masks = [(w, kind) for w, kind, _ in masks]
-            self._read_masks = self.reader([n for _, _, n in masks])
-            self._read_times = self.reader(["t_step_event", "t_event"])
+            self._read_masks = self._direct_reader([n for _, _, n in masks])
+            self._read_times = self._direct_reader(["t_step_event", "t_event"])
         self._ind_before = None     # indicator values at the start of the next step (None: read them)
+        self.plan_reads([])
 
     # -- set-up and values
     def initialize(self, start_time: float, stop_time: float | None = None) -> None:
@@ -161,7 +171,7 @@ class FMUComponent(Component):
         self.resume()
 
     def resume(self) -> None:
-        self._ind_before = None
+        self._ind_before = self._snap = None
 
     def feedthrough(self, output: str) -> set[str]:
         return self._feedthrough.get(output, set(self.inputs))
@@ -170,54 +180,90 @@ class FMUComponent(Component):
         return FMUError(f"{self.fmu.name}: {fn} failed: {'; '.join(self.fmu.messages[-3:]) or '(the FMU logged nothing)'}")
 
     def writer(self, names: list[str], with_derivatives: bool):
-        slave = self.fmu.slave
-        comp, n = slave.component, len(names)
-        vrs = (fmi2ValueReference * n)(*[self._vr[x] for x in names])
+        comp, n = self._c, len(names)
+        vrs, size = (fmi2ValueReference * n)(*[self._vr[x] for x in names]), c_size_t(n)
         values, derivs, orders = (fmi2Real * n)(), (fmi2Real * n)(), (fmi2Integer * n)(*[1] * n)
-        set_real, set_derivs = slave.dll.fmi2SetReal, slave.dll.fmi2SetRealInputDerivatives
+        set_real, set_derivs = self._fmi.fmi2SetReal, self._fmi.fmi2SetRealInputDerivatives
         with_derivatives = with_derivatives and self.can_interpolate_inputs
 
         def write(vals, ds=None):
+            self._snap = None
             values[:] = vals
-            if set_real(comp, vrs, n, values) > 1:
+            if set_real(comp, vrs, size, values) > 1:
                 raise self._failed("fmi2SetReal")
             if with_derivatives and ds is not None:
                 derivs[:] = [0.0 if d is None else d for d in ds]
-                if set_derivs(comp, vrs, n, orders, derivs) > 1:
+                if set_derivs(comp, vrs, size, orders, derivs) > 1:
                     raise self._failed("fmi2SetRealInputDerivatives")
         return write
 
+    def plan_reads(self, names: list[str]) -> None:
+        """The variables the master reads at every point (its record and its connections): from
+        now on they come from one snapshot per point, taken with one FMI call per type after the
+        step (which also says whether the step had events) and again after inputs change."""
+        wanted = list(dict.fromkeys([*names, *(["step_events"] if self.native_events else [])]))
+        wanted.sort(key=lambda n: TYPE_ORDER.index(self._types[n]))
+        self._snap_index = {n: i for i, n in enumerate(wanted)}
+        self._take_snapshot = self._direct_reader(wanted)
+        self._snap = None
+        self._readers = {}
+
+    def _snapshot(self) -> list:
+        if self._snap is None:
+            self._snap = self._take_snapshot()
+        return self._snap
+
     def reader(self, names: list[str]):
-        """One FMI call per variable type, into buffers allocated once."""
+        """The values of `names`: from the snapshot if the master planned them, else directly."""
         key = tuple(names)
         if key not in self._readers:
-            slave = self.fmu.slave
-            calls = []
-            for type_, ctype in (("Real", fmi2Real), ("Integer", fmi2Integer), ("Boolean", fmi2Boolean)):
-                pos = [i for i, n in enumerate(names) if self._types[n] == type_]
-                if pos:
-                    vrs = (fmi2ValueReference * len(pos))(*[self._vr[names[i]] for i in pos])
-                    calls.append((getattr(slave.dll, f"fmi2Get{type_}"), vrs, len(pos), (ctype * len(pos))(), pos))
-            comp = slave.component
-            if len(calls) == 1 and calls[0][4] == list(range(len(names))):
-                fn, vrs, n, buf, _ = calls[0]
+            if all(n in self._snap_index for n in names):
+                idx = [self._snap_index[n] for n in names]
+                if idx == list(range(len(self._snap_index))):
+                    self._readers[key] = lambda: self._snapshot()[:]
+                else:
+                    self._readers[key] = lambda: [self._snapshot()[i] for i in idx]
+            else:
+                self._readers[key] = self._direct_reader(names)
+        return self._readers[key]
 
-                def read():
+    def _direct_reader(self, names: list[str]):
+        """One FMI call per variable type, into buffers allocated once."""
+        calls = []
+        for type_, ctype in (("Real", fmi2Real), ("Integer", fmi2Integer), ("Boolean", fmi2Boolean)):
+            pos = [i for i, n in enumerate(names) if self._types[n] == type_]
+            if pos:
+                vrs = (fmi2ValueReference * len(pos))(*[self._vr[names[i]] for i in pos])
+                calls.append((getattr(self._fmi, f"fmi2Get{type_}"), vrs, c_size_t(len(pos)),
+                              (ctype * len(pos))(), pos))
+        comp = self._c
+        # names grouped by type (as plan_reads orders them) are one slice per call
+        grouped = [p for *_, pos in calls for p in pos] == list(range(len(names)))
+        if grouped and len(calls) == 1:
+            (fn, vrs, n, buf, _), = calls
+
+            def read():
+                if fn(comp, vrs, n, buf) > 1:
+                    raise self._failed(fn.__name__)
+                return buf[:]
+        elif grouped and len(calls) == 2:
+            (fa, va, na, ba, _), (fb, vb, nb, bb, _) = calls
+
+            def read():
+                if fa(comp, va, na, ba) > 1 or fb(comp, vb, nb, bb) > 1:
+                    raise self._failed(f"{fa.__name__}/{fb.__name__}")
+                return ba[:] + bb[:]
+        else:
+            out = [0.0] * len(names)
+
+            def read():
+                for fn, vrs, n, buf, pos in calls:
                     if fn(comp, vrs, n, buf) > 1:
                         raise self._failed(fn.__name__)
-                    return buf[:]
-            else:
-                out = [0.0] * len(names)
-
-                def read():
-                    for fn, vrs, n, buf, pos in calls:
-                        if fn(comp, vrs, n, buf) > 1:
-                            raise self._failed(fn.__name__)
-                        for p, v in zip(pos, buf):
-                            out[p] = v
-                    return list(out)
-            self._readers[key] = read
-        return self._readers[key]
+                    for p, v in zip(pos, buf):
+                        out[p] = v
+                return list(out)
+        return read
 
     def output_derivative(self, name: str) -> float | None:
         if not self.provides_derivatives or self._types[name] != "Real":
@@ -226,16 +272,16 @@ class FMUComponent(Component):
 
     # -- stepping
     def _do_step(self, t: float, h: float) -> None:
-        slave = self.fmu.slave
         self.fmu._fresh = False
-        if slave.dll.fmi2DoStep(slave.component, t, h, fmi2True) != 0:
+        self._snap = None
+        if self._fmi.fmi2DoStep(self._c, c_double(t), c_double(h), fmi2True) != 0:
             raise self._failed(f"fmi2DoStep from t = {t!r} s over {h!r} s")
         self.fmu.time = t + h
 
     def step(self, t: float, h: float) -> StepReport:
         if self.native_events:
             self._do_step(t, h)
-            return self._kernel_report(t) if self._count()[0] else QUIET
+            return self._kernel_report(t) if self._snapshot()[self._snap_index["step_events"]] else QUIET
         if not self.indicators:
             self._do_step(t, h)
             return QUIET
@@ -243,7 +289,7 @@ class FMUComponent(Component):
 
     def _kernel_report(self, t0: float) -> StepReport:
         """The events our kernel reports for the step from t0 (cosim.contract)."""
-        (count,), masks = self._count(), self._read_masks()
+        count, masks = self._snapshot()[self._snap_index["step_events"]], self._read_masks()
         t_first, t_last = self._read_times()
         at = {"start": t0, "first": t_first, "last": t_last}
         found = {w: [] for w in contract.WHEN}
@@ -294,34 +340,31 @@ class FMUComponent(Component):
 
     def get_state(self):
         """An owned snapshot (fmi2GetFMUstate into a buffer of the pool, or a new one)."""
-        slave = self.fmu.slave
         buf = self._pool.pop() if self._pool else fmi2FMUstate()
-        if slave.dll.fmi2GetFMUstate(slave.component, byref(buf)) != 0:
+        if self._fmi.fmi2GetFMUstate(self._c, byref(buf)) != 0:
             raise self._failed("fmi2GetFMUstate")
         return buf, self.fmu.time
 
     def set_state(self, state) -> None:
-        slave = self.fmu.slave
-        if slave.dll.fmi2SetFMUstate(slave.component, state[0]) != 0:
+        if self._fmi.fmi2SetFMUstate(self._c, state[0]) != 0:
             raise self._failed("fmi2SetFMUstate")
         self.fmu.time = state[1]
-        self._ind_before = None
+        self._ind_before = self._snap = None
 
     def free_state(self, state) -> None:
         self._pool.append(state[0])
 
     def next_time_event(self, t: float) -> float:
-        if not self.has_time_events:
+        if not self.announces_time_events:
             return math.inf
         te = self.get("next_event_time")
         return te if te > t else math.inf
 
     def release(self) -> None:
         """Frees the state buffers; the FMU stays open (for reuse from a pool)."""
-        slave = self.fmu.slave
-        if slave is not None:
+        if self.fmu.slave is not None:
             for buf in self._pool:
-                slave.dll.fmi2FreeFMUstate(slave.component, byref(buf))
+                self._fmi.fmi2FreeFMUstate(self._c, byref(buf))
         self._pool = []
 
     def close(self) -> None:
@@ -335,6 +378,7 @@ class BlockComponent(Component):
     def __init__(self, name: str, block: Block):
         self.name, self.block = name, block
         self.reacts = type(block).event is not Block.event
+        self.announces_time_events = type(block).next_event is not Block.next_event
         units = getattr(block, "units", {})
         self.inputs = {n: Port(n, units.get(n), s) for n, s in block.inputs.items()}
         self.outputs = {n: Port(n, units.get(n)) for n in block.outputs}

@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .components import QUIET, Component, StepReport
+from .components import QUIET, TYPE_ORDER, Component, StepReport
 from .contract import PRE_SUFFIX, Event, EventKind
 from .errors import ConfigError, SimulationError
 
@@ -119,9 +119,12 @@ class _Feed:
 
 @dataclass
 class _Recorder:
-    """The recorded variables of one component and where they go in a sample."""
+    """The recorded variables of one component: where they are in the record, and where in a
+    sample as taken (columns start to stop)."""
     component: Component
     pos: list[int]
+    start: int
+    stop: int
     read: object
     read_pre: object       # the same, with the pre-impact velocities
     held: bool             # a block: before an event, its record is what it held since the last sample
@@ -152,9 +155,19 @@ class Master:
         self.record = list(record or [f"{c}.{o}" for c, comp in components.items() for o in comp.outputs])
         for c in connections:     # the record shows what acted: both ends of every connection
             self.record += [ref for ref in (c.source, c.target) if ref not in self.record]
+        reads = {name: [] for name in components}
+        for ref in self.record + [c.source for c in connections]:
+            comp, var = _split(ref, "record")
+            if comp in reads:
+                reads[comp].append(var)
+        for name, c in components.items():
+            c.plan_reads(reads[name])
         self._recorders = self._make_recorders(self.record)
+        # column j of the samples as taken holds the record's signal _columns[j]
+        self._columns = np.argsort([p for rec in self._recorders for p in rec.pos])
         self._feeds = self._make_feeds()
         self._blocks = [c for c in components.values() if c.reacts]
+        self._timed = [c for c in components.values() if c.announces_time_events] if time_events else []
 
     # ------------------------------------------------------------ checks
     def _component(self, name: str, key: str) -> Component:
@@ -240,11 +253,16 @@ class Master:
             groups.setdefault(comp, ([], []))
             groups[comp][0].append(var)
             groups[comp][1].append(i)
-        recorders = []
+        recorders, start = [], 0
         for comp, (names, pos) in groups.items():
             c = self.components[comp]
+            # grouped by type, one FMI call each
+            port = {**c.inputs, **c.outputs}
+            names, pos = zip(*sorted(zip(names, pos), key=lambda x: TYPE_ORDER.index(port[x[0]].type)))
+            names, pos = list(names), list(pos)
             pre = [n + PRE_SUFFIX if n + PRE_SUFFIX in c.outputs else n for n in names]
-            recorders.append(_Recorder(c, pos, c.reader(names), c.reader(pre), c.held_outputs))
+            recorders.append(_Recorder(c, pos, start, start + len(pos), c.reader(names), c.reader(pre), c.held_outputs))
+            start += len(pos)
         return recorders
 
     def _make_feeds(self) -> list[_Feed]:
@@ -283,17 +301,16 @@ class Master:
             feed.write(values, derivs)
 
     def _row(self, struck: set[str] = frozenset(), previous: list[float] | None = None) -> list[float]:
-        """The recorded signals now. For the sample before an event (`previous` given): a plant
+        """The recorded signals now, in the recorders' order (run() puts the columns in the
+        record's order at the end). For the sample before an event (`previous` given): a plant
         struck at this point shows its pre-impact velocities, and a block what it held since the
         previous sample, which is what acted up to the event."""
-        row = [0.0] * len(self.record)
+        row = []
         for rec in self._recorders:
             if previous is not None and rec.held:
-                for p in rec.pos:
-                    row[p] = previous[p]
+                row += previous[rec.start:rec.stop]
             else:
-                for p, v in zip(rec.pos, (rec.read_pre if rec.component.name in struck else rec.read)()):
-                    row[p] = v
+                row += (rec.read_pre if rec.component.name in struck else rec.read)()
         return row
 
     def _sample(self, t: float, side: int, row: list[float] | None = None) -> None:
@@ -331,9 +348,9 @@ class Master:
     def _plan(self, t: float, t_grid: float, eps: float) -> tuple[float, list[Event]]:
         """The next communication point after t: the grid point, or a time event before it (or on
         it, within eps: then the event's own time), with the time events there."""
-        if not self.time_events:
+        if not self._timed:
             return t_grid, []
-        found = [(c.next_time_event(t), c.name) for c in self.components.values()]
+        found = [(c.next_time_event(t), c.name) for c in self._timed]
         t_min = min((te for te, _ in found), default=math.inf)
         if t_min > t_grid + eps:
             return t_grid, []
@@ -440,8 +457,9 @@ class Master:
                     t_next, reports = self._coincident(t_next, reports, stop)
                 self._free(saved)
             t_end_tol = t_next - self.coincidence_tol
-            found = [e for r in reports for e in (*r.at_start, *r.later) if e not in delivered] + timed
-            if t_next > t:
+            found = [e for r in reports if r is not QUIET for e in (*r.at_start, *r.later) if e not in delivered]
+            found += timed
+            if delivered and t_next > t:
                 delivered = set()
             t = self._t = t_next
             if found:                                                         # deliver
@@ -458,7 +476,8 @@ class Master:
                 n += 1
             if progress is not None:
                 progress(t, start, stop)
-        return Result(list(self.record), np.array(self._times), np.array(self._rows, dtype=float), self.events,
+        values = np.array(self._rows, dtype=float)[:, self._columns]
+        return Result(list(self.record), np.array(self._times), values, self.events,
                       np.array(self._sides), self.steps, self.rollbacks, sum(c.bracket_steps for c in comps),
                       _time.perf_counter() - wall0, self.connections, np.array(self._held, dtype=bool),
                       {c.name for c in comps if c.held_outputs})
