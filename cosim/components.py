@@ -21,6 +21,7 @@ import abc
 import math
 from ctypes import CDLL, byref, c_double, c_size_t, c_void_p
 from dataclasses import dataclass
+from operator import itemgetter
 from typing import Callable
 
 from fmpy.fmi2 import fmi2Boolean, fmi2FMUstate, fmi2Integer, fmi2Real, fmi2True, fmi2ValueReference
@@ -221,8 +222,12 @@ class FMUComponent(Component):
                 idx = [self._snap_index[n] for n in names]
                 if idx == list(range(len(self._snap_index))):
                     self._readers[key] = lambda: self._snapshot()[:]
+                elif len(idx) == 1:
+                    (i,) = idx
+                    self._readers[key] = lambda: [self._snapshot()[i]]
                 else:
-                    self._readers[key] = lambda: [self._snapshot()[i] for i in idx]
+                    pick = itemgetter(*idx)
+                    self._readers[key] = lambda: list(pick(self._snapshot()))
             else:
                 self._readers[key] = self._direct_reader(names)
         return self._readers[key]
@@ -338,21 +343,22 @@ class FMUComponent(Component):
     def _indicator_values(self) -> list[float]:
         return self.reader(list(self.indicators))()
 
-    def get_state(self):
+    def get_state(self) -> "_FMUState":
         """An owned snapshot (fmi2GetFMUstate into a buffer of the pool, or a new one)."""
-        buf = self._pool.pop() if self._pool else fmi2FMUstate()
-        if self._fmi.fmi2GetFMUstate(self._c, byref(buf)) != 0:
+        state = self._pool.pop() if self._pool else _FMUState()
+        if self._fmi.fmi2GetFMUstate(self._c, state.ref) != 0:
             raise self._failed("fmi2GetFMUstate")
-        return buf, self.fmu.time
+        state.time = self.fmu.time
+        return state
 
-    def set_state(self, state) -> None:
-        if self._fmi.fmi2SetFMUstate(self._c, state[0]) != 0:
+    def set_state(self, state: "_FMUState") -> None:
+        if self._fmi.fmi2SetFMUstate(self._c, state.buf) != 0:
             raise self._failed("fmi2SetFMUstate")
-        self.fmu.time = state[1]
+        self.fmu.time = state.time
         self._ind_before = self._snap = None
 
-    def free_state(self, state) -> None:
-        self._pool.append(state[0])
+    def free_state(self, state: "_FMUState") -> None:
+        self._pool.append(state)
 
     def next_time_event(self, t: float) -> float:
         if not self.announces_time_events:
@@ -363,13 +369,23 @@ class FMUComponent(Component):
     def release(self) -> None:
         """Frees the state buffers; the FMU stays open (for reuse from a pool)."""
         if self.fmu.slave is not None:
-            for buf in self._pool:
-                self._fmi.fmi2FreeFMUstate(self._c, byref(buf))
+            for state in self._pool:
+                self._fmi.fmi2FreeFMUstate(self._c, state.ref)
         self._pool = []
 
     def close(self) -> None:
         self.release()
         self.fmu.close()
+
+
+class _FMUState:
+    """An FMU state the master owns: the FMU's buffer, a pointer to it made once, the time."""
+    __slots__ = ("buf", "ref", "time")
+
+    def __init__(self):
+        self.buf = fmi2FMUstate()
+        self.ref = byref(self.buf)
+        self.time = 0.0
 
 
 class BlockComponent(Component):

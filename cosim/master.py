@@ -108,6 +108,10 @@ def _split(ref: str, key: str) -> tuple[str, str]:
     return comp, var
 
 
+# what a sample is (Result.side is the first three; BEFORE samples are also Result.held)
+POINT, AFTER, BEFORE, BEFORE_AT_START = 0, 1, -1, -2
+
+
 @dataclass
 class _Feed:
     """Inputs of one component taken from one producer at a communication point."""
@@ -313,11 +317,10 @@ class Master:
                 row += (rec.read_pre if rec.component.name in struck else rec.read)()
         return row
 
-    def _sample(self, t: float, side: int, row: list[float] | None = None) -> None:
-        self._held.append(row is not None)
+    def _sample(self, t: float, mark: int, row: list[float] | None = None) -> None:
         self._times.append(t)
         self._rows.append(self._row() if row is None else row)
-        self._sides.append(side)
+        self._marks.append(mark)
 
     def _react(self, t: float, events: list[Event]) -> None:
         """The blocks see the events at t, and their reaction reaches the others."""
@@ -332,17 +335,17 @@ class Master:
         if at_start:
             self.exchange()
             self._react(t, events)
-            if self.record_pre_events and self._sides[-1] == 0:
-                self._sides[-1] = -1
-                self._sample(t, 1)
+            if self.record_pre_events and self._marks[-1] == POINT:
+                self._marks[-1] = BEFORE_AT_START
+                self._sample(t, AFTER)
             else:
-                self._rows[-1], self._sides[-1] = self._row(), 1
+                self._rows[-1], self._marks[-1] = self._row(), AFTER
             return
         if self.record_pre_events:
-            self._sample(t, -1, self._row(struck, self._rows[-1]))
+            self._sample(t, BEFORE, self._row(struck, self._rows[-1]))
         self.exchange()
         self._react(t, events)
-        self._sample(t, 1)
+        self._sample(t, AFTER)
 
     # ------------------------------------------------------------ planning and stepping
     def _plan(self, t: float, t_grid: float, eps: float) -> tuple[float, list[Event]]:
@@ -413,9 +416,10 @@ class Master:
         for c in comps:
             c.locating = self.locate_events and c.name in self.locate
         locating = any(c.locating for c in comps)
-        self.events, self._times, self._rows, self._sides, self._held = [], [], [], [], []
+        self.events, self._times, self._rows, self._marks = [], [], [], []
         self.steps, self.rollbacks, self._t = 0, 0, start
         self._last_located = {name: -math.inf for name in self.components}
+        self._delivered = set()      # events at the current point's start already delivered
         eps = 1e-12 * max(1.0, abs(start), abs(stop))
         for c in comps:
             c.initialize(start, stop) if initialize else c.resume()
@@ -424,63 +428,80 @@ class Master:
         timed = self._plan(start - 2 * eps, start, eps)[1]
         self.events += timed
         self._react(start, [Event(start, "master", EventKind.START)] + timed)
-        self._sample(start, 0)
-        delivered = set()      # events at the current point's start already delivered
+        self._sample(start, POINT)
         t, n, h = start, 1, self.step_size
         while t < stop - eps:
             t_grid = min(start + n * h, stop)
             if t_grid - t <= eps:
                 n += 1
                 continue
-            t_next, timed = self._plan(t, t_grid, eps)                        # plan
-            saved = self._save() if locating else None
-            reports = self._step(t, t_next)                                   # step
-            if locating:
-                fresh = [e for r in reports for e in r.at_start if e not in delivered]   # report
-                if fresh:
-                    # the inputs set at t changed a plant at once: the blocks react at t, and the
-                    # step is taken again with their reaction
-                    self._restore(saved)
+            t_next, timed = self._plan(t, t_grid, eps) if self._timed else (t_grid, [])    # plan
+            saved = [c.get_state() for c in comps] if locating else None
+            reports = [c.step(t, t_next - t) for c in comps]                               # step
+            self.steps += 1
+            quiet = not timed and all(r is QUIET for r in reports)
+            if saved is not None:                                                # report, roll back
+                if quiet:
                     self._free(saved)
-                    self.rollbacks += 1
-                    delivered.update(fresh)
-                    self._last_located.update((e.component, t) for e in fresh)
-                    self._event_point(t, fresh, set(), at_start=True)
-                    continue
-                t_ev = self._earliest(reports, t_next - self.coincidence_tol)
-                if t_ev < math.inf:                                           # roll back
-                    self._restore(saved)
-                    self.rollbacks += 1
-                    reports = self._step(t, t_ev)
-                    t_next, timed = t_ev, []
-                elif timed:
-                    t_next, reports = self._coincident(t_next, reports, stop)
-                self._free(saved)
-            t_end_tol = t_next - self.coincidence_tol
-            found = [e for r in reports if r is not QUIET for e in (*r.at_start, *r.later) if e not in delivered]
-            found += timed
-            if delivered and t_next > t:
-                delivered = set()
+                else:
+                    t_next, timed, reports = self._locate(t, t_next, timed, saved, reports, stop)
+                    if t_next == t:
+                        continue        # events at t itself, delivered there: the step is taken again
+            found = [] if quiet else [e for r in reports if r is not QUIET for e in (*r.at_start, *r.later)
+                                      if e not in self._delivered] + timed
+            if self._delivered:
+                self._delivered = set()
             t = self._t = t_next
-            if found:                                                         # deliver
-                at_end = [e for e in found if e.t >= t_end_tol]
-                self._last_located.update((e.component, t) for e in at_end)
-                struck = {e.component for e in at_end if e.kind == EventKind.IMPACT}
-                # events the policy did not locate reach the blocks here, late, logged at their
-                # own time: a fixed-grid run behaves as a sampled controller would
-                self._event_point(t, found, struck, at_start=False)
+            if found:                                                                    # deliver
+                self._deliver(t, found)
             else:
                 self.exchange()
-                self._sample(t, 0)
+                self._sample(t, POINT)
             if t >= t_grid - eps:
                 n += 1
             if progress is not None:
                 progress(t, start, stop)
-        values = np.array(self._rows, dtype=float)[:, self._columns]
-        return Result(list(self.record), np.array(self._times), values, self.events,
-                      np.array(self._sides), self.steps, self.rollbacks, sum(c.bracket_steps for c in comps),
-                      _time.perf_counter() - wall0, self.connections, np.array(self._held, dtype=bool),
-                      {c.name for c in comps if c.held_outputs})
+        marks = np.array(self._marks)
+        return Result(list(self.record), np.array(self._times), np.array(self._rows, dtype=float)[:, self._columns],
+                      self.events, np.maximum(marks, BEFORE), self.steps, self.rollbacks,
+                      sum(c.bracket_steps for c in comps), _time.perf_counter() - wall0, self.connections,
+                      marks == BEFORE, {c.name for c in comps if c.held_outputs})
+
+    def _locate(self, t: float, t_next: float, timed: list[Event], saved: list, reports: list[StepReport],
+                stop: float) -> tuple[float, list[Event], list[StepReport]]:
+        """After the step from t to t_next, with the states saved before it: events at t itself are
+        delivered there (returns t as the next point: the step is to be taken again); an event inside
+        the step that the policy locates rolls every component back and steps them all to it; an
+        event just after a time event is that event point."""
+        fresh = [e for r in reports if r is not QUIET for e in r.at_start if e not in self._delivered]
+        if fresh:
+            # the inputs set at t changed a plant at once: the blocks react at t
+            self._restore(saved)
+            self._free(saved)
+            self.rollbacks += 1
+            self._delivered.update(fresh)
+            self._last_located.update((e.component, t) for e in fresh)
+            self._event_point(t, fresh, set(), at_start=True)
+            return t, [], reports
+        t_ev = self._earliest(reports, t_next - self.coincidence_tol)
+        if t_ev < math.inf:
+            self._restore(saved)
+            self.rollbacks += 1
+            reports = self._step(t, t_ev)
+            t_next, timed = t_ev, []
+        elif timed:
+            t_next, reports = self._coincident(t_next, reports, stop)
+        self._free(saved)
+        return t_next, timed, reports
+
+    def _deliver(self, t: float, found: list[Event]) -> None:
+        """The events found in the step that ended at t. Those the policy did not locate reach the
+        blocks here, late, logged at their own time: a fixed-grid run behaves as a sampled
+        controller would."""
+        at_end = [e for e in found if e.t >= t - self.coincidence_tol]
+        self._last_located.update((e.component, t) for e in at_end)
+        struck = {e.component for e in at_end if e.kind == EventKind.IMPACT}
+        self._event_point(t, found, struck, at_start=False)
 
 
 def _merged(a: StepReport, b: StepReport) -> StepReport:

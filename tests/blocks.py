@@ -111,3 +111,37 @@ class NaNAfter(RaisesAfter):
 
     def output(self, t, u):
         return {"force": math.nan if t > self.t_fail else 0.0}
+
+
+class TorqueLog(Block):
+    """Constant joint torques for TwoLinkArm; keeps every event() call as (t, events) in `calls`."""
+    inputs = {}
+    outputs = ("tau1", "tau2")
+    parameters = {"tau1": 0.0, "tau2": 0.0}
+    units = {"tau1": "N.m", "tau2": "N.m"}
+    feedthrough = False
+
+    def start(self, t):
+        self.calls = []
+
+    def output(self, t, u):
+        return {"tau1": self.tau1, "tau2": self.tau2}
+
+    def event(self, t, events, u):
+        self.calls.append((t, tuple(events)))
+
+
+class SampledPush(Block):
+    """A force on a ball from its sampled h and v: 0 before t_on, then k_t (t - t_on) - k_v v + k_h h.
+    It depends on t, so what it held since the last sample differs from what it would say at a
+    later instant with the same inputs."""
+    inputs = {"h": 0.0, "v": 0.0}
+    outputs = ("F",)
+    parameters = {"t_on": 0.5, "k_t": 2.0, "k_v": 0.5, "k_h": 0.5}
+    units = {"h": "m", "v": "m/s", "F": "N"}
+    feedthrough = False
+
+    def output(self, t, u):
+        if t < self.t_on:
+            return {"F": 0.0}
+        return {"F": self.k_t * (t - self.t_on) - self.k_v * u["v"] + self.k_h * u["h"]}
