@@ -160,7 +160,7 @@ def generate_tables(spec: Spec, guid: str) -> str:
         f"const int IDX_INPUT[NU > 0 ? NU : 1] = {idx([x.name for x in spec.inputs])};",
     ]
     if spec.kind != "plant":
-        no_event = ["    s->r[V_next_event_time] = INFINITY;"] if spec.kind == "controller" else []
+        no_event = [f"    s->r[V_{contract.TIME_EVENT_OUTPUT}] = INFINITY;"] if spec.kind == "controller" else []
         return "\n".join(head + ["", "void model_start_values(FmuState *s) {", *starts, *no_event, "}", ""])
     return "\n".join(head + [
         f"const int IDX_Q[NQ] = {idx([x['q'] for x in c])};",

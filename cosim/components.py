@@ -69,7 +69,7 @@ class Component(abc.ABC):
     outputs: dict[str, Port]
     can_interpolate_inputs: bool = False     # takes input derivatives over a step
     provides_derivatives: bool = False       # gives output derivatives
-    reacts: bool = False                     # reacts to events (a block with an event method)
+    reacts: bool = False                     # has an event method (a block that overrides Block.event)
     held_outputs: bool = False               # outputs held between communication points (a block)
     announces_time_events: bool = False      # next_time_event may be finite
     locating: bool = True                    # the master locates its events
@@ -139,7 +139,7 @@ class FMUComponent(Component):
                        for v in md.modelVariables if v.causality == "input"}
         self.outputs = {v.name: Port(v.name, getattr(v, "unit", None), None, v.type)
                         for v in md.modelVariables if v.causality == "output"}
-        self.announces_time_events = "next_event_time" in self.outputs
+        self.announces_time_events = contract.TIME_EVENT_OUTPUT in self.outputs
         self.can_interpolate_inputs = bool(md.coSimulation.canInterpolateInputs)
         self.provides_derivatives = (md.coSimulation.maxOutputDerivativeOrder or 0) >= 1
         self.indicators = dict(indicators or {})      # output name -> direction (-1, +1, 0)
@@ -162,7 +162,7 @@ class FMUComponent(Component):
             masks = [(w, k.kind, contract.mask_output(w, k)) for w in contract.WHEN for k in contract.KERNEL_KINDS]
             self._masks = [(w, kind) for w, kind, _ in masks]
             self._read_masks = self._direct_reader([n for _, _, n in masks])
-            self._read_times = self._direct_reader(["t_step_event", "t_event"])
+            self._read_times = self._direct_reader([contract.FIRST_TIME, contract.LAST_TIME])
         self._ind_before = None     # indicator values at the start of the next step (None: read them)
         self.plan_reads([])
 
@@ -202,7 +202,8 @@ class FMUComponent(Component):
         """The variables the master reads at every point (its record and its connections): from
         now on they come from one snapshot per point, taken with one FMI call per type after the
         step (which also says whether the step had events) and again after inputs change."""
-        wanted = list(dict.fromkeys([*names, *(["step_events"] if self.native_events else [])]))
+        own = [contract.EVENT_COUNT] * self.native_events + [contract.TIME_EVENT_OUTPUT] * self.announces_time_events
+        wanted = list(dict.fromkeys([*names, *own]))
         wanted.sort(key=lambda n: TYPE_ORDER.index(self._types[n]))
         self._snap_index = {n: i for i, n in enumerate(wanted)}
         self._take_snapshot = self._direct_reader(wanted)
@@ -286,7 +287,7 @@ class FMUComponent(Component):
     def step(self, t: float, h: float) -> StepReport:
         if self.native_events:
             self._do_step(t, h)
-            return self._kernel_report(t) if self._snapshot()[self._snap_index["step_events"]] else QUIET
+            return self._kernel_report(t) if self._snapshot()[self._snap_index[contract.EVENT_COUNT]] else QUIET
         if not self.indicators:
             self._do_step(t, h)
             return QUIET
@@ -294,7 +295,7 @@ class FMUComponent(Component):
 
     def _kernel_report(self, t0: float) -> StepReport:
         """The events our kernel reports for the step from t0 (cosim.contract)."""
-        count, masks = self._snapshot()[self._snap_index["step_events"]], self._read_masks()
+        count, masks = self._snapshot()[self._snap_index[contract.EVENT_COUNT]], self._read_masks()
         t_first, t_last = self._read_times()
         at = {"start": t0, "first": t_first, "last": t_last}
         found = {w: [] for w in contract.WHEN}
@@ -363,7 +364,7 @@ class FMUComponent(Component):
     def next_time_event(self, t: float) -> float:
         if not self.announces_time_events:
             return math.inf
-        te = self.get("next_event_time")
+        te = self.get(contract.TIME_EVENT_OUTPUT)
         return te if te > t else math.inf
 
     def release(self) -> None:
@@ -516,7 +517,10 @@ class BlockComponent(Component):
         return te if te > t else math.inf
 
     def on_event(self, t: float, events: list[Event]) -> None:
-        self._call("event", t, events, self.u)
+        """An event point is a new instant for the block: it reacts (if it has an event method),
+        and its outputs are computed again from the inputs as they are after the event."""
+        if self.reacts:
+            self._call("event", t, events, self.u)
         self._out = None
 
 

@@ -100,6 +100,14 @@ STEP_OUTPUTS = (
 )
 
 
+# the names the master reads them by
+LAST_TIME, FIRST_TIME, IMPACT_COUNT, EVENT_COUNT = (o.name for o in STEP_OUTPUTS)
+
+# A controller FMU announces its next time event in this output (+inf if none); the master makes
+# it a communication point.
+TIME_EVENT_OUTPUT = "next_event_time"
+
+
 def mask_output(when: str, kernel_kind: KernelKind) -> str:
     """Name of the output holding the contacts that had an event of this kind at `when`."""
     return f"step_{when}_{kernel_kind.plural}"

@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .components import QUIET, TYPE_ORDER, Component, StepReport
-from .contract import PRE_SUFFIX, Event, EventKind
+from .contract import IMPACT_COUNT, LAST_TIME, PRE_SUFFIX, Event, EventKind
 from .errors import ConfigError, SimulationError
 
 
@@ -170,7 +170,7 @@ class Master:
         # column j of the samples as taken holds the record's signal _columns[j]
         self._columns = np.argsort([p for rec in self._recorders for p in rec.pos])
         self._feeds = self._make_feeds()
-        self._blocks = [c for c in components.values() if c.reacts]
+        self._blocks = [c for c in components.values() if c.held_outputs]     # they see every event point
         self._timed = [c for c in components.values() if c.announces_time_events] if time_events else []
 
     # ------------------------------------------------------------ checks
@@ -351,8 +351,6 @@ class Master:
     def _plan(self, t: float, t_grid: float, eps: float) -> tuple[float, list[Event]]:
         """The next communication point after t: the grid point, or a time event before it (or on
         it, within eps: then the event's own time), with the time events there."""
-        if not self._timed:
-            return t_grid, []
         found = [(c.next_time_event(t), c.name) for c in self._timed]
         t_min = min((te for te, _ in found), default=math.inf)
         if t_min > t_grid + eps:
@@ -521,7 +519,7 @@ def simulate_plant(fmu, stop: float, step: float, outputs: list[str] | None = No
 
     comp = FMUComponent("plant", fmu)
     names = list(outputs or comp.outputs)
-    for extra in ("impacts", "t_event"):
+    for extra in (IMPACT_COUNT, LAST_TIME):
         if extra not in names:
             names.append(extra)
     master = Master({"plant": comp}, [], step, record=[f"plant.{n}" for n in names],

@@ -27,7 +27,8 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .contract import KERNEL_PARAMETERS, MAX_CONTACTS, PRE_SUFFIX, STEP_OUTPUTS, contact_mask_outputs
+from .contract import (KERNEL_PARAMETERS, MAX_CONTACTS, PRE_SUFFIX, STEP_OUTPUTS, TIME_EVENT_OUTPUT,
+                       contact_mask_outputs)
 from .errors import read_toml
 
 
@@ -158,7 +159,7 @@ def load_spec(path: str | Path) -> Spec:
         for i, o in enumerate(data.get("outputs", [])):
             variables.append(_user_variable(o, "output", f"outputs[{i}]", path))
         if kind == "controller":
-            variables.append(Variable(name="next_event_time", type="Real", causality="output", variability="discrete",
+            variables.append(Variable(name=TIME_EVENT_OUTPUT, type="Real", causality="output", variability="discrete",
                                       unit="s", description="time of the controller's next time event (+inf if none)"))
         return _number(spec, variables, path)
 

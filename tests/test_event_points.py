@@ -9,7 +9,6 @@ the ball's against free fall and Newton's law.
 import math
 
 import numpy as np
-import pytest
 from scipy.integrate import solve_ivp
 
 from blocks import SampledPush, TorqueLog
@@ -155,15 +154,12 @@ def test_impact_closing_and_detachment_at_one_instant_on_two_contacts(open_fmu):
     assert r.connection_mismatch() is None
 
 
-@pytest.mark.xfail(strict=True, reason="kernel.c: after an impact, a closed contact that the impulse lifts off "
-                                       "(P_j = 0, W_j v+ > 0) stays closed if the contact LCP gives lambda_j > 0, "
-                                       "and project() then zeroes its separating velocity")
 def test_an_elastic_wall_impact_lifts_the_tip_off_the_ground(open_fmu):
     """The same slide without torques and with e_n = 1: the wall's impulse (the ground takes none)
     lifts the tip off the ground at 0.16 m/s. Moreau's law: the ground contact opens at the impact
     (a detachment at the same instant) and the kinetic energy is kept."""
-    # fails today: no detachment, the tip's vertical velocity is projected to 0 (vy = 0 after the
-    # impact) and the elastic impact loses 0.082 J of 1.87 J kinetic energy
+    # failed before kernel.c released a closed contact that an impact sets leaving: no detachment,
+    # the tip's vertical velocity projected to 0 and 0.082 J of 1.87 J of kinetic energy lost
     x0, vx0, x_w, tau = 0.6, 1.0, 0.61, (0.0, 0.0)
     q0, v0, params = arm_sliding_into_wall(x0, vx0, x_w, 1.0, tau)
     t_hit, q, v_minus = slide_to_wall(q0, v0, tau, x_w)
@@ -248,25 +244,15 @@ def test_connection_mismatch_fails_just_outside_its_bound(open_fmu):
     before, after = np.flatnonzero(r.time == t_ev)
     clean = r.values.copy()
 
-    col = r.names.index("push.v")
-    value = clean[after, col]
-    r.values[after, col] = value + 1e-12
-    t, connection, err = r.connection_mismatch()
-    assert t == t_ev and connection == "connections[1] (ball.v -> push.v)"
-    assert abs(err - 1e-12) <= 2 * np.spacing(abs(value)) and err > 0.9e-12
+    def mismatch_with(signal, row):
+        """connection_mismatch() with one recorded value of `signal` raised by 1e-12."""
+        r.values = clean.copy()
+        r.values[row, r.names.index(signal)] += 1e-12
+        t, connection, err = r.connection_mismatch()
+        value = clean[row, r.names.index(signal)]
+        assert t == t_ev and abs(err - 1e-12) <= 2 * np.spacing(max(abs(value), 1.0)) and err > 0.9e-12
+        return connection
 
-    r.values = clean.copy()
-    col = r.names.index("ball.F")
-    value = clean[before, col]
-    r.values[before, col] = value + 1e-12
-    t, connection, err = r.connection_mismatch()
-    assert t == t_ev and connection == "connections[2] (push.F -> ball.F)"
-    assert abs(err - 1e-12) <= 2 * np.spacing(max(abs(value), 1.0))
-
-    r.values = clean.copy()
-    col = r.names.index("push.F")
-    value = clean[before, col]
-    r.values[before, col] = value + 1e-12
-    t, connection, err = r.connection_mismatch()
-    assert t == t_ev and connection == "connections[2] (push.F -> ball.F)"
-    assert abs(err - 1e-12) <= 2 * np.spacing(max(abs(value), 1.0))
+    assert mismatch_with("push.v", after) == "connections[1] (ball.v -> push.v)"
+    assert mismatch_with("ball.F", before) == "connections[2] (push.F -> ball.F)"
+    assert mismatch_with("push.F", before) == "connections[2] (push.F -> ball.F)"

@@ -79,14 +79,16 @@ def test_recorded_block_output_is_the_input_it_applied(open_fmu):
 
 
 def test_block_outputs_are_computed_once_per_communication_point(open_fmu):
-    """8 steps of 0.125 s, no event (the ball starts 100 m up): 9 points, 9 calls of output()."""
-    # fails today: AssertionError, 19 calls (1 at the start, 1 more after the start event, then 2
-    # per step: setting the sampled input gain.y throws the outputs computed for ball.F away and
-    # the record computes them again)
+    """8 steps of 0.125 s, no event but the start (the ball starts 100 m up): output() once at each
+    of the 8 points after the start, and twice at the start, an event point (before the blocks
+    see the others' initial outputs, and after): 10 calls."""
+    # failed before the latch: 19 calls (1 at the start, 1 more after the start event, then 2 per
+    # step: setting the sampled input gain.y threw the outputs computed for ball.F away and the
+    # record computed them again)
     n = 8
     master, r = feedback_loop(open_fmu, h0=100.0, k=-0.1, step=0.125, stop=1.0)
     assert len(r.time) == n + 1 and not any(e.component == "ball" for e in r.events)
-    assert master.components["gain"].block.calls == n + 1
+    assert master.components["gain"].block.calls == n + 2
 
 
 # step 1/7 s: the block first fails at 4/7 s, a time that shows whether 6 digits are printed

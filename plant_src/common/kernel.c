@@ -357,6 +357,16 @@ static int impact(FmuState *s, double t, Message *err) {
     m->impacts++;
     for (int j = 0; j < NC; j++)
         if (struck[j]) record_event(s, EV_IMPACT, j, t);
+    /* a closed contact that the impact set leaving detaches at once (the contact LCP, at the
+     * level of accelerations, would hold it and the projection would take its velocity away) */
+    for (int i = 0; i < na; i++) {
+        int j = act[i];
+        if (m->closed[j] && tail[i] < 0.0 && dot(NQ, &ev.W[j * NQ], m->v) > VEL_TOL) {
+            m->closed[j] = 0;
+            m->t_close[j] = INFINITY;
+            record_event(s, EV_DETACHED, j, t);
+        }
+    }
     return decide_contacts(s, t, err);
 }
 
