@@ -52,6 +52,7 @@ sys.path.insert(0, str(ROOT))
 
 import fmpy  # noqa: E402
 
+from cosim.contract import KERNEL_KINDS, EventKind, mask_output  # noqa: E402
 from cosim.fmu import FMU  # noqa: E402
 from cosim.master import simulate_plant  # noqa: E402
 
@@ -130,7 +131,7 @@ def ball_scipy(rtol: float, atol: float, samples: float | None = None):
 def ball_fmu_grid(fmu: FMU, step: float):
     fmu.initialize(parameters=BALL)
     res = simulate_plant(fmu, BALL_STOP, step, outputs=["h", "v", "impacts", "in_contact"])
-    closed = [t for t, kind in res.events if kind == "contact closed"]
+    closed = [e.t for e in res.events if e.kind == EventKind.CLOSED]
     return dict(impacts=res.impact_times(), t_rest=closed[0] if closed else np.inf, steps=res.steps,
                 rollbacks=res.rollbacks, final=(fmu.get("h"), fmu.get("v"), fmu.get("in_contact")))
 
@@ -155,7 +156,9 @@ def fmu_plain_steps(fmu: FMU, parameters: dict, stop: float, step: float):
 def ball_fmu_one_step(fmu: FMU):
     fmu.initialize(parameters=BALL)
     fmu.step(0.0, BALL_STOP)
-    return dict(n=fmu.get("impacts"), t_event=fmu.get("t_event"), kind=fmu.get("event_kind"),
+    closing = next(k for k in KERNEL_KINDS if k.kind == EventKind.CLOSED)
+    closed = fmu.get(mask_output("last", closing))     # the contacts closed at the step's last event
+    return dict(n=fmu.get("impacts"), t_event=fmu.get("t_event"), kind="contact closed" if closed else "other",
                 final=(fmu.get("h"), fmu.get("v"), fmu.get("in_contact")))
 
 

@@ -152,11 +152,18 @@ class FMUComponent(Component):
         self._readers: dict[tuple, Callable] = {}
         # the FMI functions as ctypes objects of our own, without argtypes: arguments made once
         # (c_void_p, c_size_t, arrays) pass without conversion, at a third of the cost per call
-        self._fmi = CDLL(fmu.slave.dll._name)
+        self._fmi = CDLL(fmu.slave.dll._name, handle=fmu.slave.dll._handle)
         self._c = c_void_p(fmu.slave.component)
+        self._fmi2DoStep = self._fmi.fmi2DoStep
+        self._messages_seen = 0
         self._pool: list = []                     # freed state buffers, reused by get_state
         self.bracket_steps = 0
-        self.native_events = all(n in self.outputs for n in contract.EVENT_OUTPUT_NAMES)
+        have = [n for n in contract.EVENT_OUTPUT_NAMES if n in self.outputs]
+        self.native_events = len(have) == len(contract.EVENT_OUTPUT_NAMES)
+        if have and not self.native_events:
+            missing = [n for n in contract.EVENT_OUTPUT_NAMES if n not in self.outputs]
+            raise FMUError(f"{fmu.path}: an FMU of cosim built under another event contract (it lacks "
+                           f"{', '.join(missing)}): rebuild it with `cosim build`")
         if self.native_events:
             self._contacts = contract.read_contacts(fmu.unzipdir / "modelDescription.xml")
             masks = [(w, k.kind, contract.mask_output(w, k)) for w in contract.WHEN for k in contract.KERNEL_KINDS]
@@ -164,6 +171,7 @@ class FMUComponent(Component):
             self._read_masks = self._direct_reader([n for _, _, n in masks])
             self._read_times = self._direct_reader([contract.FIRST_TIME, contract.LAST_TIME])
         self._ind_before = None     # indicator values at the start of the next step (None: read them)
+        self._crossing_at = math.nan    # the last crossing bracketed
         self.plan_reads([])
 
     # -- set-up and values
@@ -177,8 +185,11 @@ class FMUComponent(Component):
     def feedthrough(self, output: str) -> set[str]:
         return self._feedthrough.get(output, set(self.inputs))
 
-    def _failed(self, fn: str) -> FMUError:
-        return FMUError(f"{self.fmu.name}: {fn} failed: {'; '.join(self.fmu.messages[-3:]) or '(the FMU logged nothing)'}")
+    def _failed(self, fn: str, error: type = FMUError) -> Exception:
+        """The error of a failed call, with what the FMU logged since the previous failure."""
+        said = "; ".join(self.fmu.messages[self._messages_seen:]) or "(the FMU logged nothing)"
+        self._messages_seen = len(self.fmu.messages)
+        return error(f"{self.fmu.name}: {fn} failed: {said}")
 
     def writer(self, names: list[str], with_derivatives: bool):
         comp, n = self._c, len(names)
@@ -220,15 +231,14 @@ class FMUComponent(Component):
         key = tuple(names)
         if key not in self._readers:
             if all(n in self._snap_index for n in names):
-                idx = [self._snap_index[n] for n in names]
-                if idx == list(range(len(self._snap_index))):
-                    self._readers[key] = lambda: self._snapshot()[:]
-                elif len(idx) == 1:
-                    (i,) = idx
-                    self._readers[key] = lambda: [self._snapshot()[i]]
-                else:
-                    pick = itemgetter(*idx)
-                    self._readers[key] = lambda: list(pick(self._snapshot()))
+                idx, layout = [self._snap_index[n] for n in names], self._snap_index
+                pick = itemgetter(*idx) if len(idx) > 1 else lambda s: (s[idx[0]],)
+
+                def read():
+                    if self._snap_index is not layout:     # planned again since: look the names up anew
+                        return self.reader(names)()
+                    return list(pick(self._snapshot()))
+                self._readers[key] = read
             else:
                 self._readers[key] = self._direct_reader(names)
         return self._readers[key]
@@ -278,10 +288,9 @@ class FMUComponent(Component):
 
     # -- stepping
     def _do_step(self, t: float, h: float) -> None:
-        self.fmu._fresh = False
         self._snap = None
-        if self._fmi.fmi2DoStep(self._c, c_double(t), c_double(h), fmi2True) != 0:
-            raise self._failed(f"fmi2DoStep from t = {t!r} s over {h!r} s")
+        if self._fmi2DoStep(self._c, c_double(t), c_double(h), fmi2True) > 1:     # a warning is no failure
+            raise self._failed(f"fmi2DoStep from t = {t!r} s over {h!r} s", SimulationError)
         self.fmu.time = t + h
 
     def step(self, t: float, h: float) -> StepReport:
@@ -319,7 +328,8 @@ class FMUComponent(Component):
             if not crossed:
                 return QUIET
             names = list(self.indicators)
-            if not self.locating:
+            # not located, or a step the master took to the crossing it was given: at the step's end
+            if not self.locating or abs(t + h - self._crossing_at) <= self.indicator_tol:
                 return StepReport(later=tuple(Event(t + h, self.name, EventKind.CROSSING, names[i]) for i in crossed))
             lo, hi = t, t + h
             while hi - lo > self.indicator_tol:
@@ -335,7 +345,7 @@ class FMUComponent(Component):
             # back to the end of the whole step: the master decides whether to roll back to hi
             self.set_state(saved)
             self._do_step(t, h)
-            self._ind_before = after
+            self._ind_before, self._crossing_at = after, hi
             return StepReport(later=tuple(Event(hi, self.name, EventKind.CROSSING, names[i]) for i in crossed))
         finally:
             if saved is not None:
@@ -347,19 +357,22 @@ class FMUComponent(Component):
     def get_state(self) -> "_FMUState":
         """An owned snapshot (fmi2GetFMUstate into a buffer of the pool, or a new one)."""
         state = self._pool.pop() if self._pool else _FMUState()
-        if self._fmi.fmi2GetFMUstate(self._c, state.ref) != 0:
+        if self._fmi.fmi2GetFMUstate(self._c, state.ref) > 1:
+            self._pool.append(state)
             raise self._failed("fmi2GetFMUstate")
-        state.time = self.fmu.time
+        state.time, state.owned = self.fmu.time, True
         return state
 
     def set_state(self, state: "_FMUState") -> None:
-        if self._fmi.fmi2SetFMUstate(self._c, state.buf) != 0:
+        if self._fmi.fmi2SetFMUstate(self._c, state.buf) > 1:
             raise self._failed("fmi2SetFMUstate")
         self.fmu.time = state.time
         self._ind_before = self._snap = None
 
     def free_state(self, state: "_FMUState") -> None:
-        self._pool.append(state)
+        if state.owned:             # freeing twice must not put one buffer in the pool twice
+            state.owned = False
+            self._pool.append(state)
 
     def next_time_event(self, t: float) -> float:
         if not self.announces_time_events:
@@ -381,12 +394,12 @@ class FMUComponent(Component):
 
 class _FMUState:
     """An FMU state the master owns: the FMU's buffer, a pointer to it made once, the time."""
-    __slots__ = ("buf", "ref", "time")
+    __slots__ = ("buf", "ref", "time", "owned")
 
     def __init__(self):
         self.buf = fmi2FMUstate()
         self.ref = byref(self.buf)
-        self.time = 0.0
+        self.time, self.owned = 0.0, False
 
 
 class BlockComponent(Component):
@@ -434,8 +447,11 @@ class BlockComponent(Component):
         self.t = start_time
         try:
             self.block.start(start_time)
-        except (ValueError, TypeError) as err:
+        except (ValueError, TypeError) as err:      # start() checks the parameters
             raise ConfigError(f"components.{self.name}.parameters: {err}") from None
+        except Exception as err:
+            raise SimulationError(f"block '{self.name}' ({type(self.block).__name__}).start at t = {start_time:.12g} s "
+                                  f"raised {type(err).__name__}: {err}") from err
         self._out = None
 
     def feedthrough(self, output: str) -> frozenset[str]:
@@ -448,6 +464,8 @@ class BlockComponent(Component):
         # changes makes them new
         if not any(n in self._through for n in names):
             def write(vals, ds=None):
+                if self._out is None:
+                    self._outputs()
                 for i, n in pairs:
                     u[n] = vals[i]
             return write
@@ -468,6 +486,9 @@ class BlockComponent(Component):
     def _outputs(self) -> dict:
         if self._out is None:
             out = self._call("output", self.t, self.u)
+            if not isinstance(out, dict):
+                raise SimulationError(f"block '{self.name}' ({type(self.block).__name__}).output at t = {self.t:.12g} s "
+                                      f"returned {out!r}, not a dict of its outputs ({', '.join(self.outputs)})")
             missing = [n for n in self.outputs if n not in out]
             if missing:
                 raise SimulationError(f"block '{self.name}' ({type(self.block).__name__}).output at t = {self.t:.12g} s "
@@ -481,7 +502,7 @@ class BlockComponent(Component):
         if len(outs) < len(names):      # inputs too (a record)
             def read():
                 out = self._outputs() if outs else {}
-                return [out[n] if n in out else u[n] for n in names]
+                return [out[n] if n in self.outputs else u[n] for n in names]
             return read
         def read():
             out = self._outputs()
@@ -490,6 +511,9 @@ class BlockComponent(Component):
 
     def output_derivative(self, name: str) -> float | None:
         d = self._call("output_derivative", self.t, self.u)
+        if d is not None and not isinstance(d, dict):
+            raise SimulationError(f"block '{self.name}' ({type(self.block).__name__}).output_derivative at "
+                                  f"t = {self.t:.12g} s returned {d!r}, not None or a dict of output derivatives")
         return None if d is None else d.get(name)
 
     def step(self, t: float, h: float) -> StepReport:
@@ -514,6 +538,9 @@ class BlockComponent(Component):
 
     def next_time_event(self, t: float) -> float:
         te = self._call("next_event", t)
+        if not isinstance(te, (int, float)) or isinstance(te, bool) or math.isnan(te):
+            raise SimulationError(f"block '{self.name}' ({type(self.block).__name__}).next_event at t = {t:.12g} s "
+                                  f"returned {te!r}: a time in seconds, or math.inf for none")
         return te if te > t else math.inf
 
     def on_event(self, t: float, events: list[Event]) -> None:

@@ -299,7 +299,12 @@ class Master:
                 derivs = [src.output_derivative(v) for src, v in feed.derivatives] if feed.derivatives else None
             except SimulationError as err:
                 raise SimulationError(f"{err}; it feeds {', '.join(feed.links)}") from None
-            if any(map(math.isnan, values)):
+            try:
+                nan = any(map(math.isnan, values))
+            except TypeError:
+                bad = [f"{link} = {v!r}" for link, v in zip(feed.links, values) if not isinstance(v, (int, float))]
+                raise SimulationError(f"not a number at t = {self._t:.12g} s: {', '.join(bad)}") from None
+            if nan:
                 bad = [link for link, v in zip(feed.links, values) if math.isnan(v)]
                 raise SimulationError(f"NaN at t = {self._t:.12g} s in {', '.join(bad)}")
             feed.write(values, derivs)
@@ -351,7 +356,8 @@ class Master:
     def _plan(self, t: float, t_grid: float, eps: float) -> tuple[float, list[Event]]:
         """The next communication point after t: the grid point, or a time event before it (or on
         it, within eps: then the event's own time), with the time events there."""
-        found = [(c.next_time_event(t), c.name) for c in self._timed]
+        # a time event within eps after t was delivered at t, with the one at t
+        found = [(te, c.name) for c in self._timed if (te := c.next_time_event(t)) > t + eps]
         t_min = min((te for te, _ in found), default=math.inf)
         if t_min > t_grid + eps:
             return t_grid, []
@@ -427,38 +433,44 @@ class Master:
         self.events += timed
         self._react(start, [Event(start, "master", EventKind.START)] + timed)
         self._sample(start, POINT)
-        t, n, h = start, 1, self.step_size
-        while t < stop - eps:
-            t_grid = min(start + n * h, stop)
-            if t_grid - t <= eps:
-                n += 1
-                continue
-            t_next, timed = self._plan(t, t_grid, eps) if self._timed else (t_grid, [])    # plan
-            saved = [c.get_state() for c in comps] if locating else None
-            reports = [c.step(t, t_next - t) for c in comps]                               # step
-            self.steps += 1
-            quiet = not timed and all(r is QUIET for r in reports)
-            if saved is not None:                                                # report, roll back
-                if quiet:
-                    self._free(saved)
-                else:
-                    t_next, timed, reports = self._locate(t, t_next, timed, saved, reports, stop)
+        t, n, h, saved = start, 1, self.step_size, None
+        try:
+            while t < stop - eps:
+                t_grid = min(start + n * h, stop)
+                if t_grid - t <= eps:
+                    n += 1
+                    continue
+                t_next, timed = self._plan(t, t_grid, eps) if self._timed else (t_grid, [])    # plan
+                saved = [c.get_state() for c in comps] if locating else None
+                reports = [c.step(t, t_next - t) for c in comps]                               # step
+                self.steps += 1
+                quiet = not timed and all(r is QUIET for r in reports)
+                if saved is not None:                                            # report, roll back
+                    if quiet:
+                        self._free(saved)
+                    else:
+                        t_next, timed, reports = self._locate(t, t_next, timed, saved, reports, stop)
+                    saved = None
                     if t_next == t:
-                        continue        # events at t itself, delivered there: the step is taken again
-            found = [] if quiet else [e for r in reports if r is not QUIET for e in (*r.at_start, *r.later)
-                                      if e not in self._delivered] + timed
-            if self._delivered:
-                self._delivered = set()
-            t = self._t = t_next
-            if found:                                                                    # deliver
-                self._deliver(t, found)
-            else:
-                self.exchange()
-                self._sample(t, POINT)
-            if t >= t_grid - eps:
-                n += 1
-            if progress is not None:
-                progress(t, start, stop)
+                        continue            # events at t itself, delivered there: the step is taken again
+                found = [] if quiet else [e for r in reports if r is not QUIET for e in (*r.at_start, *r.later)
+                                          if e not in self._delivered] + timed
+                if self._delivered:
+                    self._delivered = set()
+                t = self._t = t_next
+                if found:                                                                    # deliver
+                    self._deliver(t, found)
+                else:
+                    self.exchange()
+                    self._sample(t, POINT)
+                if t >= t_grid - eps:
+                    n += 1
+                if progress is not None:
+                    progress(t, start, stop)
+        except BaseException:
+            if saved is not None:       # a run that raised leaves its states in the pools
+                self._free(saved)
+            raise
         marks = np.array(self._marks)
         return Result(list(self.record), np.array(self._times), np.array(self._rows, dtype=float)[:, self._columns],
                       self.events, np.maximum(marks, BEFORE), self.steps, self.rollbacks,

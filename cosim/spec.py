@@ -220,7 +220,7 @@ def _number(spec: Spec, variables: list[Variable], path: Path) -> Spec:
             raise SpecError(f"{path}: variable name {v.name!r} must be a C identifier")
         if v.name in seen:
             raise SpecError(f"{path}: variable '{v.name}' is defined twice (names must be unique, including the "
-                            f"kernel's: {', '.join(k[0] for k in KERNEL_PARAMETERS)}, t_event, impacts, step_events, ...)")
+                            f"kernel's: {', '.join(k[0] for k in KERNEL_PARAMETERS)}, {', '.join(o.name for o in STEP_OUTPUTS)}, ...)")
         seen[v.name] = v
     counters = {"Real": 0, "Integer": 0, "Boolean": 0}
     for vr, v in enumerate(variables):

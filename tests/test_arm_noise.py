@@ -41,8 +41,10 @@ block = "tests/blocks.py:SampledGain"
     assert np.array_equal(a.time, b.time) and a.events == b.events and len(a.events) > 20
     for s in ("arm.y", "arm.x", "arm.lambda", "pd.V", "pd.phase", "pd.lambda"):
         assert np.array_equal(a[s], b[s]), s
-    exchanged = a.side != -1      # the samples taken after an exchange: the force is the previous one's
-    assert np.array_equal(a["noise.lambda_measured"][exchanged][1:], a["arm.lambda"][exchanged][:-1])
+    # between two grid points without an event, the measured force is the one of the previous point
+    steady = np.flatnonzero((a.side[1:] == 0) & (a.side[:-1] == 0)) + 1
+    assert len(steady) > 10000
+    assert np.array_equal(a["noise.lambda_measured"][steady], a["arm.lambda"][steady - 1])
 
 
 def test_the_seed_fixes_the_noise(fmus):

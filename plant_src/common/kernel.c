@@ -9,6 +9,7 @@
  * Events, located on the dense output by Brent's method:
  *   - a gap f_i of an open contact crossing zero             -> impact (Newton/Moreau LCP)
  *   - a multiplier lambda_i of a closed contact crossing zero -> detachment (contact LCP)
+ *     (an impact that sets a closed contact leaving detaches it too)
  *   - the end of a summed accumulation of impacts             -> contact closed
  *
  * Impact (bourgeot-brogliato-2005 eqs. 2-4): over the active set A,
@@ -358,10 +359,12 @@ static int impact(FmuState *s, double t, Message *err) {
     for (int j = 0; j < NC; j++)
         if (struck[j]) record_event(s, EV_IMPACT, j, t);
     /* a closed contact that the impact set leaving detaches at once (the contact LCP, at the
-     * level of accelerations, would hold it and the projection would take its velocity away) */
+     * level of accelerations, would hold it and the projection would take its velocity away),
+     * unless its flight would rise less than zeno_gap: below resolution, as for an accumulation */
     for (int i = 0; i < na; i++) {
         int j = act[i];
-        if (m->closed[j] && tail[i] < 0.0 && dot(NQ, &ev.W[j * NQ], m->v) > VEL_TOL) {
+        double wp = dot(NQ, &ev.W[j * NQ], m->v), acc = dot(NQ, &ev.W[j * NQ], ev.a) + ev.Wdv[j];
+        if (m->closed[j] && tail[i] < 0.0 && wp > VEL_TOL && (acc >= 0.0 || wp * wp / (2.0 * -acc) >= PAR(R_ZENO_GAP))) {
             m->closed[j] = 0;
             m->t_close[j] = INFINITY;
             record_event(s, EV_DETACHED, j, t);

@@ -14,7 +14,7 @@ typedef struct {
     double t_event;          /* the last event */
     int step_events;         /* events in the last doStep, including any at its start */
     double t_step_start;
-    double t_step_event;     /* first event after the start of the last doStep, or its end */
+    double t_step_event;     /* first event after the start of the last doStep (if step_has_inner) */
     int step_has_inner;
     /* per kind (code - 1), the contacts (bit j) with such an event at the start of the last doStep,
      * at its first event instant after the start (t_step_event) and at its last one (t_event) */
