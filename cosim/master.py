@@ -112,13 +112,17 @@ def _split(ref: str, key: str) -> tuple[str, str]:
 POINT, AFTER, BEFORE, BEFORE_AT_START = 0, 1, -1, -2
 
 
-@dataclass
+@dataclass(eq=False)
 class _Feed:
     """Inputs of one component taken from one producer at a communication point."""
     read: object           # () -> values of the producer's outputs
     write: object          # (values, derivatives) -> None
     derivatives: list | None     # (producer, output) to forward, or None
     links: list[str]       # the connections, for messages
+    source: str
+    target: str
+    needs: set[str]        # the producer's inputs that the outputs read depend on
+    inputs: set[str]       # the consumer's inputs written
 
 
 @dataclass
@@ -155,7 +159,6 @@ class Master:
         self._check(connections)
         # per component, the inputs some output depends on at the same instant; the others are sampled
         self.direct = {n: set().union(*(c.feedthrough(o) for o in c.outputs)) for n, c in components.items()}
-        self.order = self._evaluation_order(connections)
         self.record = list(record or [f"{c}.{o}" for c, comp in components.items() for o in comp.outputs])
         for c in connections:     # the record shows what acted: both ends of every connection
             self.record += [ref for ref in (c.source, c.target) if ref not in self.record]
@@ -207,45 +210,6 @@ class Master:
                     raise ConfigError(f"input '{name}.{port.name}' is not connected and has no start value: "
                                       f"connect it in [[connections]] or give it a value")
 
-    def _evaluation_order(self, connections: list[Connection]) -> list[str]:
-        """Topological order of the feedthrough graph: A before B if an output of A reaches an input
-        of B on which an output of B that feeds another component depends directly. A cycle is an
-        algebraic loop."""
-        after = {n: set() for n in self.components}
-        through = {}
-        used = {}      # component -> its outputs that feed another component
-        for c in connections:
-            sc, sv = _split(c.source, c.key)
-            tc, tv = _split(c.target, c.key)
-            if tv in self.direct[tc]:          # an output read only by sampled inputs orders nothing
-                used.setdefault(sc, set()).add(sv)
-        for c in connections:
-            sc, _ = _split(c.source, c.key)
-            tc, tv = _split(c.target, c.key)
-            dst = self.components[tc]
-            if any(tv in dst.feedthrough(o) for o in used.get(tc, ())):
-                after[tc].add(sc)
-                through.setdefault((sc, tc), []).append(c.key)
-        order, state = [], {}
-
-        def visit(n, path):
-            if state.get(n) == 1:
-                loop = path[path.index(n):] + [n]
-                keys = [k for a, b in zip(loop, loop[1:]) for k in through.get((b, a), [])]
-                raise ConfigError(f"algebraic loop through {' -> '.join(reversed(loop))} "
-                                  f"({', '.join(keys)}): break it with a component without direct feedthrough")
-            if state.get(n) == 2:
-                return
-            state[n] = 1
-            for m in sorted(after[n]):
-                visit(m, path + [n])
-            state[n] = 2
-            order.append(n)
-
-        for n in self.components:
-            visit(n, [])
-        return order
-
     def _make_recorders(self, refs: list[str]) -> list[_Recorder]:
         groups = {}
         for i, ref in enumerate(refs):
@@ -270,24 +234,42 @@ class Master:
         return recorders
 
     def _make_feeds(self) -> list[_Feed]:
-        """Per component, the inputs it takes from each producer. A producer evaluated earlier in
-        the order feeds it at once; one evaluated later (always into an input without direct
-        feedthrough) feeds it in a second pass, once every output at this point is final."""
-        rank = {name: i for i, name in enumerate(self.order)}
-        early, late = [], []
-        for name in self.order:
-            comp = self.components[name]
-            by_source = {}
+        """The inputs each component takes from each producer, in the order of an exchange: first
+        those into inputs with direct feedthrough, each after every feed into its producer's
+        inputs that the outputs it reads depend on (a cycle is an algebraic loop); then those into
+        sampled inputs, once every output at this point is final."""
+        groups = {}
+        for name in self.components:
             for sc, sv, tv, key in self.incoming[name]:
-                by_source.setdefault((sc, tv in self.direct[name]), []).append((sv, tv, key))
-            for (sc, direct), links in by_source.items():
-                src = self.components[sc]
-                svs, tvs, keys = (list(x) for x in zip(*links))
-                forward = self.forward_derivatives and comp.can_interpolate_inputs and src.provides_derivatives
-                feed = _Feed(src.reader(svs), comp.writer(tvs, forward), [(src, v) for v in svs] if forward else None,
-                             [f"{k} ({sc}.{s} -> {name}.{t})" for k, s, t in zip(keys, svs, tvs)])
-                (early if direct and rank[sc] < rank[name] else late).append(feed)
-        return early + late
+                groups.setdefault((sc, name, tv in self.direct[name]), []).append((sv, tv, key))
+        direct, sampled = [], []
+        for (sc, name, is_direct), links in groups.items():
+            src, comp = self.components[sc], self.components[name]
+            svs, tvs, keys = (list(x) for x in zip(*links))
+            forward = self.forward_derivatives and comp.can_interpolate_inputs and src.provides_derivatives
+            feed = _Feed(src.reader(svs), comp.writer(tvs, forward), [(src, v) for v in svs] if forward else None,
+                         [f"{k} ({sc}.{s} -> {name}.{t})" for k, s, t in zip(keys, svs, tvs)],
+                         sc, name, set().union(*(src.feedthrough(o) for o in svs)), set(tvs))
+            (direct if is_direct else sampled).append(feed)
+        order, state = [], {}
+
+        def visit(f: _Feed, path: list[_Feed]) -> None:
+            if state.get(id(f)) == 1:
+                loop = path[path.index(f):]
+                raise ConfigError(f"algebraic loop through {', '.join(link for g in loop for link in g.links)}: "
+                                  f"break it with a component without direct feedthrough")
+            if state.get(id(f)) == 2:
+                return
+            state[id(f)] = 1
+            for g in direct:          # the feeds into the producer that what f reads depends on
+                if g.target == f.source and g.inputs & f.needs:
+                    visit(g, path + [f])
+            state[id(f)] = 2
+            order.append(f)
+
+        for f in direct:
+            visit(f, [])
+        return order + sampled
 
     # ------------------------------------------------------------ one communication point
     def exchange(self) -> None:

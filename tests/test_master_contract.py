@@ -13,7 +13,7 @@ import re
 import numpy as np
 import pytest
 
-from blocks import Clock, SampledGain
+from blocks import Clock, Gain, Ramp, SampledGain
 from conftest import write_scenario
 from cosim.components import BlockComponent, FMUComponent
 from cosim.contract import EventKind
@@ -146,3 +146,19 @@ def test_cosim_run_reports_a_failing_block_in_one_line(tmp_path, fmus, capsys):
     assert status != 0
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
     assert "faulty" in err and shows_time(err, T_FAIL), err
+
+
+def test_a_direct_input_is_set_before_anyone_reads_the_outputs_that_depend_on_it():
+    """A ramp feeds a gain (direct feedthrough) that feeds a sampler, listed so that the sampler
+    comes first: at every point the sampler receives the gain's output of that point, u = -2 t,
+    and the sampler's own output is that of the previous point."""
+    # failed when the order of the exchange came from the components: the gain's output reached
+    # the sampler before the ramp had set the gain's input (one step late, 0.2 off)
+    comps = {"sampler": BlockComponent("sampler", SampledGain(k=1.0)),
+             "gain": BlockComponent("gain", Gain(k=1.0)),
+             "ramp": BlockComponent("ramp", Ramp(a=0.0, b=2.0))}
+    master = Master(comps, [Connection("ramp.u", "gain.y", "k0"), Connection("gain.u", "sampler.y", "k1")], 0.1)
+    r = master.run(0.0, 0.5)
+    assert np.allclose(r["sampler.y"], -2.0 * r.time, rtol=0, atol=1e-15)
+    assert np.array_equal(r["sampler.u"][1:], r["sampler.y"][:-1])
+    assert r.connection_mismatch() is None
