@@ -47,16 +47,11 @@ class Port:
 class StepReport:
     """What a component saw in its last step from t0 to t1: the events at t0 (new inputs that
     changed it at once), and the events after t0 that it knows of, in time order (those within
-    the master's tolerance of t1 are at the step's end, the others inside it). ``unreported``
-    counts the events between the first and the last of them that the component only counted."""
+    the master's tolerance of t1 are at the step's end, the others inside it). A plant that was
+    not stopped at its events reports its first and last event instants exactly and only counts
+    those between (cosim.contract)."""
     at_start: tuple[Event, ...] = ()
     later: tuple[Event, ...] = ()
-    unreported: int = 0
-
-    @property
-    def t_first(self) -> float:
-        """Time of the first event after the step's start, +inf if none."""
-        return self.later[0].t if self.later else math.inf
 
 
 QUIET = StepReport()
@@ -304,14 +299,14 @@ class FMUComponent(Component):
 
     def _kernel_report(self, t0: float) -> StepReport:
         """The events our kernel reports for the step from t0 (cosim.contract)."""
-        count, masks = self._snapshot()[self._snap_index[contract.EVENT_COUNT]], self._read_masks()
+        masks = self._read_masks()
         t_first, t_last = self._read_times()
         at = {"start": t0, "first": t_first, "last": t_last}
         found = {w: [] for w in contract.WHEN}
         for (w, kind), mask in zip(self._masks, masks):
             found[w] += [Event(at[w], self.name, kind, c) for c in contract.contacts_in(mask, self._contacts)]
         later = found["first"] + (found["last"] if t_last != t_first and t_last != t0 else [])
-        return StepReport(tuple(found["start"]), tuple(later), count - len(found["start"]) - len(later))
+        return StepReport(tuple(found["start"]), tuple(later))
 
     def _indicator_step(self, t: float, h: float) -> StepReport:
         """A step of a foreign FMU; a sign change of an indicator is bracketed by bisection with
@@ -479,9 +474,6 @@ class BlockComponent(Component):
             if changed:
                 self._out = None
         return write_direct
-
-    def input_value(self, name: str) -> float:
-        return self.u[name]
 
     def _outputs(self) -> dict:
         if self._out is None:

@@ -315,24 +315,32 @@ class Master:
             c.on_event(t, events)
         self.exchange()
 
-    def _event_point(self, t: float, events: list[Event], struck: set[str], at_start: bool) -> None:
-        """Both samples of an event point, the exchange, and the blocks' reaction. At a step's
-        start the sample at t already taken is the one before the event."""
+    def _event_point(self, t: float, events: list[Event]) -> None:
+        """The events found in the step that ended at t: the sample before them (held: what acted
+        up to them, with the pre-impact velocities of a plant struck at t), the exchange, the
+        blocks' reaction, the sample after. Events the policy did not locate reach the blocks here,
+        late, logged at their own time: a fixed-grid run behaves as a sampled controller would."""
         self.events += events
-        if at_start:
-            self.exchange()
-            self._react(t, events)
-            if self.record_pre_events and self._marks[-1] == POINT:
-                self._marks[-1] = BEFORE_AT_START
-                self._sample(t, AFTER)
-            else:
-                self._rows[-1], self._marks[-1] = self._row(), AFTER
-            return
+        at_end = [e for e in events if e.t >= t - self.coincidence_tol]
+        self._last_located.update((e.component, t) for e in at_end)
         if self.record_pre_events:
+            struck = {e.component for e in at_end if e.kind == EventKind.IMPACT}
             self._sample(t, BEFORE, self._row(struck, self._rows[-1]))
         self.exchange()
         self._react(t, events)
         self._sample(t, AFTER)
+
+    def _event_at_start(self, t: float, events: list[Event]) -> None:
+        """Events at the start of the step from t (new inputs that changed a plant at once): the
+        sample already taken at t is the one before them; the blocks react at t."""
+        self.events += events
+        self._last_located.update((e.component, t) for e in events)
+        self._react(t, events)
+        if self.record_pre_events and self._marks[-1] == POINT:
+            self._marks[-1] = BEFORE_AT_START
+            self._sample(t, AFTER)
+        else:
+            self._rows[-1], self._marks[-1] = self._row(), AFTER
 
     # ------------------------------------------------------------ planning and stepping
     def _plan(self, t: float, t_grid: float, eps: float) -> tuple[float, list[Event]]:
@@ -441,7 +449,7 @@ class Master:
                     self._delivered = set()
                 t = self._t = t_next
                 if found:                                                                    # deliver
-                    self._deliver(t, found)
+                    self._event_point(t, found)
                 else:
                     self.exchange()
                     self._sample(t, POINT)
@@ -472,8 +480,7 @@ class Master:
             self._free(saved)
             self.rollbacks += 1
             self._delivered.update(fresh)
-            self._last_located.update((e.component, t) for e in fresh)
-            self._event_point(t, fresh, set(), at_start=True)
+            self._event_at_start(t, fresh)
             return t, [], reports
         t_ev = self._earliest(reports, t_next - self.coincidence_tol)
         if t_ev < math.inf:
@@ -486,21 +493,12 @@ class Master:
         self._free(saved)
         return t_next, timed, reports
 
-    def _deliver(self, t: float, found: list[Event]) -> None:
-        """The events found in the step that ended at t. Those the policy did not locate reach the
-        blocks here, late, logged at their own time: a fixed-grid run behaves as a sampled
-        controller would."""
-        at_end = [e for e in found if e.t >= t - self.coincidence_tol]
-        self._last_located.update((e.component, t) for e in at_end)
-        struck = {e.component for e in at_end if e.kind == EventKind.IMPACT}
-        self._event_point(t, found, struck, at_start=False)
-
 
 def _merged(a: StepReport, b: StepReport) -> StepReport:
     """The report of two consecutive steps as one."""
     if b is QUIET:
         return a
-    return StepReport(a.at_start, a.later + b.at_start + b.later, a.unreported + b.unreported)
+    return StepReport(a.at_start, a.later + b.at_start + b.later)
 
 
 def simulate_plant(fmu, stop: float, step: float, outputs: list[str] | None = None,
