@@ -101,8 +101,9 @@ class Component(abc.ABC):
     def step(self, t: float, h: float) -> StepReport: ...
 
     @abc.abstractmethod
-    def get_state(self):
-        """A snapshot the caller owns until it gives it to free_state."""
+    def get_state(self, reuse=None):
+        """A snapshot the caller owns until it gives it to free_state; `reuse`, a snapshot of this
+        component that the caller owns and no longer needs, may be refreshed in its place."""
 
     @abc.abstractmethod
     def set_state(self, state) -> None: ...
@@ -349,11 +350,12 @@ class FMUComponent(Component):
     def _indicator_values(self) -> list[float]:
         return self.reader(list(self.indicators))()
 
-    def get_state(self) -> "_FMUState":
-        """An owned snapshot (fmi2GetFMUstate into a buffer of the pool, or a new one)."""
-        state = self._pool.pop() if self._pool else _FMUState()
+    def get_state(self, reuse: "_FMUState | None" = None) -> "_FMUState":
+        """An owned snapshot: fmi2GetFMUstate into `reuse`, a buffer of the pool, or a new one."""
+        state = reuse or (self._pool.pop() if self._pool else _FMUState())
         if self._fmi.fmi2GetFMUstate(self._c, state.ref) > 1:
-            self._pool.append(state)
+            state.owned = True
+            self.free_state(state)
             raise self._failed("fmi2GetFMUstate")
         state.time, state.owned = self.fmu.time, True
         return state
@@ -515,7 +517,7 @@ class BlockComponent(Component):
         self._out = None
         return QUIET
 
-    def get_state(self):
+    def get_state(self, reuse=None):
         # a block changes its own state only in advance() and event(); event() runs after the
         # master's decision to roll back, so a block without advance() needs only (t, u)
         inner = self.block.get_state() if self._advances else None

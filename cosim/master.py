@@ -423,7 +423,8 @@ class Master:
         self.events += timed
         self._react(start, [Event(start, "master", EventKind.START)] + timed)
         self._sample(start, POINT)
-        t, n, h, saved = start, 1, self.step_size, None
+        t, n, h = start, 1, self.step_size
+        saved = [None] * len(comps)      # the states before each step, kept and refreshed in place
         try:
             while t < stop - eps:
                 t_grid = min(start + n * h, stop)
@@ -431,16 +432,13 @@ class Master:
                     n += 1
                     continue
                 t_next, timed = self._plan(t, t_grid, eps) if self._timed else (t_grid, [])    # plan
-                saved = [c.get_state() for c in comps] if locating else None
+                if locating:
+                    saved = [c.get_state(s) for c, s in zip(comps, saved)]
                 reports = [c.step(t, t_next - t) for c in comps]                               # step
                 self.steps += 1
                 quiet = not timed and all(r is QUIET for r in reports)
-                if saved is not None:                                            # report, roll back
-                    if quiet:
-                        self._free(saved)
-                    else:
-                        t_next, timed, reports = self._locate(t, t_next, timed, saved, reports, stop)
-                    saved = None
+                if locating and not quiet:                                       # report, roll back
+                    t_next, timed, reports = self._locate(t, t_next, timed, saved, reports, stop)
                     if t_next == t:
                         continue            # events at t itself, delivered there: the step is taken again
                 found = [] if quiet else [e for r in reports if r is not QUIET for e in (*r.at_start, *r.later)
@@ -457,10 +455,9 @@ class Master:
                     n += 1
                 if progress is not None:
                     progress(t, start, stop)
-        except BaseException:
-            if saved is not None:       # a run that raised leaves its states in the pools
+        finally:                        # a run, even one that raised, leaves its states in the pools
+            if locating and saved[0] is not None:
                 self._free(saved)
-            raise
         marks = np.array(self._marks)
         return Result(list(self.record), np.array(self._times), np.array(self._rows, dtype=float)[:, self._columns],
                       self.events, np.maximum(marks, BEFORE), self.steps, self.rollbacks,
@@ -477,7 +474,6 @@ class Master:
         if fresh:
             # the inputs set at t changed a plant at once: the blocks react at t
             self._restore(saved)
-            self._free(saved)
             self.rollbacks += 1
             self._delivered.update(fresh)
             self._event_at_start(t, fresh)
@@ -490,7 +486,6 @@ class Master:
             t_next, timed = t_ev, []
         elif timed:
             t_next, reports = self._coincident(t_next, reports, stop)
-        self._free(saved)
         return t_next, timed, reports
 
 
