@@ -213,6 +213,7 @@ class FMUComponent(Component):
         wanted = list(dict.fromkeys([*names, *own]))
         wanted.sort(key=lambda n: TYPE_ORDER.index(self._types[n]))
         self._snap_index = {n: i for i, n in enumerate(wanted)}
+        self._count_at = self._snap_index.get(contract.EVENT_COUNT)
         self._take_snapshot = self._direct_reader(wanted)
         self._snap = None
         self._readers = {}
@@ -228,7 +229,8 @@ class FMUComponent(Component):
         if key not in self._readers:
             if all(n in self._snap_index for n in names):
                 idx, layout = [self._snap_index[n] for n in names], self._snap_index
-                pick = itemgetter(*idx) if len(idx) > 1 else lambda s: (s[idx[0]],)
+                pick = (tuple if idx == list(range(len(layout))) else
+                        itemgetter(*idx) if len(idx) > 1 else lambda s: (s[idx[0]],))
 
                 def read():
                     if self._snap_index is not layout:     # planned again since: look the names up anew
@@ -292,7 +294,7 @@ class FMUComponent(Component):
     def step(self, t: float, h: float) -> StepReport:
         if self.native_events:
             self._do_step(t, h)
-            return self._kernel_report(t) if self._snapshot()[self._snap_index[contract.EVENT_COUNT]] else QUIET
+            return self._kernel_report(t) if self._snapshot()[self._count_at] else QUIET
         if not self.indicators:
             self._do_step(t, h)
             return QUIET

@@ -174,6 +174,7 @@ class Master:
         self._columns = np.argsort([p for rec in self._recorders for p in rec.pos])
         self._feeds = self._make_feeds()
         self._blocks = [c for c in components.values() if c.held_outputs]     # they see every event point
+        self._quiet = [QUIET] * len(components)         # the reports of a step without events
         self._timed = [c for c in components.values() if c.announces_time_events] if time_events else []
 
     # ------------------------------------------------------------ checks
@@ -436,7 +437,7 @@ class Master:
                     saved = [c.get_state(s) for c, s in zip(comps, saved)]
                 reports = [c.step(t, t_next - t) for c in comps]                               # step
                 self.steps += 1
-                quiet = not timed and all(r is QUIET for r in reports)
+                quiet = not timed and reports == self._quiet
                 if locating and not quiet:                                       # report, roll back
                     t_next, timed, reports = self._locate(t, t_next, timed, saved, reports, stop)
                     if t_next == t:
@@ -449,7 +450,8 @@ class Master:
                 if found:                                                                    # deliver
                     self._event_point(t, found)
                 else:
-                    self.exchange()
+                    if self._feeds:
+                        self.exchange()
                     self._sample(t, POINT)
                 if t >= t_grid - eps:
                     n += 1
