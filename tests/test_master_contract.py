@@ -162,3 +162,17 @@ def test_a_direct_input_is_set_before_anyone_reads_the_outputs_that_depend_on_it
     assert np.allclose(r["sampler.y"], -2.0 * r.time, rtol=0, atol=1e-15)
     assert np.array_equal(r["sampler.u"][1:], r["sampler.y"][:-1])
     assert r.connection_mismatch() is None
+
+
+def test_time_events_closer_than_the_time_resolution_are_one_event_point():
+    """Two clocks 5e-13 s apart (below the master's 1e-12 s resolution): one event point at the
+    first, both time events delivered there once, and no sample at the second."""
+    # failed when the later clock announced its event again after the point: a third event and
+    # an extra sample at 0.3 + 5e-13
+    t1, t2 = 0.3, 0.3 + 5e-13
+    comps = {"a": BlockComponent("a", Clock(times=(t1,))), "b": BlockComponent("b", Clock(times=(t2,)))}
+    master = Master(comps, [], 0.1)
+    r = master.run(0.0, 0.5)
+    assert [(e.t, e.component, e.kind) for e in r.events] == [(t1, "a", EventKind.TIME), (t1, "b", EventKind.TIME)]
+    assert not np.any(r.time == t2) and np.sum(r.time == t1) == 2
+    assert [c.block.n for c in comps.values()] == [1, 1]
