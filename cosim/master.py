@@ -352,7 +352,8 @@ class Master:
         t_min = min((te for te, _ in found), default=math.inf)
         if t_min > t_grid + eps:
             return t_grid, []
-        return t_min, [Event(t_min, name, EventKind.TIME) for te, name in found if te - t_min <= eps]
+        # the same test as the filter above at the next point: an event merged here is not announced again
+        return t_min, [Event(t_min, name, EventKind.TIME) for te, name in found if te <= t_min + eps]
 
     def _step(self, t: float, t_end: float) -> list[StepReport]:
         self.steps += 1

@@ -9,6 +9,7 @@ the ball's against free fall and Newton's law.
 import math
 
 import numpy as np
+import pytest
 from scipy.integrate import solve_ivp
 
 from blocks import SampledPush, TorqueLog
@@ -139,7 +140,7 @@ def test_impact_closing_and_detachment_at_one_instant_on_two_contacts(open_fmu):
         [(EventKind.IMPACT, "wall"), (EventKind.CLOSED, "wall"), (EventKind.DETACHED, "ground")])
     t_ev = arm_events[0].t
     assert all(e.t == t_ev for e in arm_events)
-    assert abs(t_ev - t_hit) <= 1e-9, (t_ev, t_hit)
+    assert abs(t_ev - t_hit) <= 1e-12, (t_ev, t_hit)
     # the block: once at the start, once with the three events
     assert [t for t, _ in log.calls] == [0.0, t_ev]
     assert sorted(log.calls[1][1]) == sorted(arm_events)
@@ -147,9 +148,9 @@ def test_impact_closing_and_detachment_at_one_instant_on_two_contacts(open_fmu):
     rows = np.flatnonzero(r.time == t_ev)
     assert list(r.side[rows]) == [-1, 1] and list(r.held[rows]) == [True, False]
     before, after = rows
-    np.testing.assert_allclose([r["arm.omega1"][before], r["arm.omega2"][before]], v_minus, rtol=0, atol=1e-9)
-    np.testing.assert_allclose([r["arm.omega1"][after], r["arm.omega2"][after]], v_plus, rtol=0, atol=1e-9)
-    assert abs(r["arm.vy"][after] - lift) <= 1e-9
+    np.testing.assert_allclose([r["arm.omega1"][before], r["arm.omega2"][before]], v_minus, rtol=0, atol=1e-12)
+    np.testing.assert_allclose([r["arm.omega1"][after], r["arm.omega2"][after]], v_plus, rtol=0, atol=1e-12)
+    assert abs(r["arm.vy"][after] - lift) <= 1e-12
     assert (r["arm.on_ground"][after], r["arm.closed_wall"][after]) == (0, 1)
     assert r.connection_mismatch() is None
 
@@ -170,11 +171,50 @@ def test_an_elastic_wall_impact_lifts_the_tip_off_the_ground(open_fmu):
     arm_events = [e for e in r.events if e.component == "arm"]
     assert sorted((e.kind, e.contact) for e in arm_events) == sorted(
         [(EventKind.IMPACT, "wall"), (EventKind.DETACHED, "ground")])
-    assert all(abs(e.t - t_hit) <= 1e-9 for e in arm_events)
+    assert all(abs(e.t - t_hit) <= 1e-12 for e in arm_events)
     after = np.flatnonzero(r.time == arm_events[0].t)[-1]
-    assert abs(r["arm.vy"][after] - lift) <= 1e-9
+    assert abs(r["arm.vy"][after] - lift) <= 1e-12
     # frictionless sliding without torque and an elastic impact: the energy of the start
-    assert abs(r["arm.energy"][after] - r["arm.energy"][0]) <= 1e-9
+    assert abs(r["arm.energy"][after] - r["arm.energy"][0]) <= 1e-12
+
+
+def ground_rise(q, v, tau, lift):
+    """How high the tip rises off the ground at `lift` m/s under the free acceleration at (q, v)."""
+    W = tip_jacobian(q)[1]
+    curvature = -L1 * np.sin(q[0]) * v[0] ** 2 - L2 * np.sin(q[0] + q[1]) * (v[0] + v[1]) ** 2
+    acc = W @ np.linalg.solve(arm_mass(q), arm_rhs(q, v, tau)) + curvature
+    assert acc < 0
+    return lift ** 2 / (2 * -acc)
+
+
+@pytest.mark.parametrize("factor", [1 - 1e-6, 1 + 1e-6])
+def test_a_closed_contact_set_leaving_detaches_only_if_its_flight_rises_above_zeno_gap(open_fmu, factor):
+    """The elastic wall impact of the sliding arm, with zeno_gap just below and just above the
+    rise of the tip's flight off the ground (from the post-impact state, computed here): below, the
+    ground detaches and the energy is kept; above, the flight is below resolution, the contact
+    stays closed and the tip's normal velocity is projected away with its kinetic energy
+    1/2 w+^2 / (W M^-1 W^T)."""
+    # fails if the kernel detaches whatever the rise (no zeno_gap rule), or measures the rise with
+    # the pre-impact velocities (24 % higher here: both factors would detach)
+    x0, vx0, x_w, tau = 0.6, 1.0, 0.61, (0.0, 0.0)
+    q0, v0, params = arm_sliding_into_wall(x0, vx0, x_w, 1.0, tau)
+    t_hit, q, v_minus = slide_to_wall(q0, v0, tau, x_w)
+    v_plus = wall_impulse_only(q, v_minus, 1.0)
+    W = tip_jacobian(q)[1]
+    lift = W @ v_plus
+    params["zeno_gap"] = factor * ground_rise(q, v_plus, tau, lift)
+    r, _ = run_arm(open_fmu, params, tau, stop=0.015, step=0.01)
+    kinds = sorted((e.kind, e.contact) for e in r.events if e.component == "arm")
+    after = np.flatnonzero(np.abs(r.time - t_hit) <= 1e-12)[-1]
+    if factor < 1:
+        assert kinds == sorted([(EventKind.IMPACT, "wall"), (EventKind.DETACHED, "ground")])
+        assert abs(r["arm.vy"][after] - lift) <= 1e-12 and r["arm.on_ground"][after] == 0
+        assert abs(r["arm.energy"][after] - r["arm.energy"][0]) <= 1e-12
+    else:
+        lost = 0.5 * lift ** 2 / (W @ np.linalg.solve(arm_mass(q), W))
+        assert kinds == [(EventKind.IMPACT, "wall")]
+        assert abs(r["arm.vy"][after]) <= 1e-12 and r["arm.on_ground"][after] == 1
+        assert abs(r["arm.energy"][0] - r["arm.energy"][after] - lost) <= 1e-12
 
 
 # ---------------------------------------------------------------- BouncingBall, both rows of an impact
@@ -221,8 +261,8 @@ def test_both_samples_of_an_impact(open_fmu):
         assert abs(r["ball.v"][after] + E * v_pre) <= 1e-12
         assert r["push.h"][after] == r["ball.h"][after] and r["push.v"][after] == r["ball.v"][after]
         if k == 0:
-            assert abs(v_pre + math.sqrt(2 * GBALL * H0)) <= 1e-9
-            assert abs(t_ev - math.sqrt(2 * H0 / GBALL)) <= 1e-9
+            assert abs(v_pre + math.sqrt(2 * GBALL * H0)) <= 1e-12
+            assert abs(t_ev - math.sqrt(2 * H0 / GBALL)) <= 1e-12
         else:
             # the held-outputs branch matters here: the block's output at t_ev from the same inputs
             # is not what it held

@@ -164,15 +164,42 @@ def test_a_direct_input_is_set_before_anyone_reads_the_outputs_that_depend_on_it
     assert r.connection_mismatch() is None
 
 
-def test_time_events_closer_than_the_time_resolution_are_one_event_point():
-    """Two clocks 5e-13 s apart (below the master's 1e-12 s resolution): one event point at the
-    first, both time events delivered there once, and no sample at the second."""
-    # failed when the later clock announced its event again after the point: a third event and
-    # an extra sample at 0.3 + 5e-13
-    t1, t2 = 0.3, 0.3 + 5e-13
+@pytest.mark.parametrize("t1, dt, merged", [(0.3, 5e-13, True), (0.3, 1e-12, True), (0.1, 1e-12, True),
+                                             (0.3, 1.01e-12, False), (0.1, 1.01e-12, False)])
+def test_time_events_closer_than_the_time_resolution_are_one_event_point(t1, dt, merged):
+    """Two clocks dt apart: within the master's resolution eps = 1e-12 s (this run), one event point
+    at the first with both time events delivered there once, and no sample at the second; just
+    outside it, two event points."""
+    # failed when the later clock announced its event again after the point (a third event, an
+    # extra sample), and when the merge and the filter of _plan rounded differently (at t1 = 0.1
+    # the second clock's event was lost)
+    t2 = t1 + dt
     comps = {"a": BlockComponent("a", Clock(times=(t1,))), "b": BlockComponent("b", Clock(times=(t2,)))}
-    master = Master(comps, [], 0.1)
-    r = master.run(0.0, 0.5)
-    assert [(e.t, e.component, e.kind) for e in r.events] == [(t1, "a", EventKind.TIME), (t1, "b", EventKind.TIME)]
-    assert not np.any(r.time == t2) and np.sum(r.time == t1) == 2
-    assert [c.block.n for c in comps.values()] == [1, 1]
+    r = Master(comps, [], 0.1).run(0.0, 0.5)
+    seen = [(e.t, e.component, e.kind) for e in r.events]
+    if merged:
+        assert seen == [(t1, "a", EventKind.TIME), (t1, "b", EventKind.TIME)]
+        assert not np.any(r.time == t2) and np.sum(r.time == t1) == 2
+        assert [c.block.n for c in comps.values()] == [1, 1]
+    else:
+        assert seen == [(t1, "a", EventKind.TIME), (t2, "b", EventKind.TIME)]
+        assert np.sum(r.time == t1) == 2 and np.sum(r.time == t2) == 2
+
+
+def test_a_state_refreshed_in_place_and_freed_twice_is_one_state(open_fmu):
+    """get_state(reuse=s) refreshes s in place (the master keeps its states over a run); freeing a
+    state twice returns it to the pool once: the next two states are two buffers."""
+    ball = FMUComponent("ball", open_fmu("BouncingBall"), {"h0": 1.0, "g": 9.81})
+    ball.initialize(0.0, 1.0)
+    s1 = ball.get_state()
+    ball.step(0.0, 0.1)
+    h1 = ball.get("h")
+    assert ball.get_state(s1) is s1 and s1.time == 0.1 and abs(h1 - (1.0 - 9.81 * 0.1 ** 2 / 2)) <= 1e-15
+    ball.step(0.1, 0.1)
+    ball.set_state(s1)
+    assert ball.get("h") == h1
+    ball.free_state(s1)
+    ball.free_state(s1)
+    a, b = ball.get_state(), ball.get_state()
+    assert a is s1 and b is not a
+    ball.release()

@@ -360,11 +360,19 @@ static int impact(FmuState *s, double t, Message *err) {
         if (struck[j]) record_event(s, EV_IMPACT, j, t);
     /* a closed contact that the impact set leaving detaches at once (the contact LCP, at the
      * level of accelerations, would hold it and the projection would take its velocity away),
-     * unless its flight would rise less than zeno_gap: below resolution, as for an accumulation */
+     * unless its flight from the post-impact state, the other contacts as they are, would rise
+     * less than zeno_gap: below resolution, as for an accumulation */
     for (int i = 0; i < na; i++) {
         int j = act[i];
-        double wp = dot(NQ, &ev.W[j * NQ], m->v), acc = dot(NQ, &ev.W[j * NQ], ev.a) + ev.Wdv[j];
-        if (m->closed[j] && tail[i] < 0.0 && wp > VEL_TOL && (acc >= 0.0 || wp * wp / (2.0 * -acc) >= PAR(R_ZENO_GAP))) {
+        double wp = dot(NQ, &ev.W[j * NQ], m->v);
+        if (!m->closed[j] || tail[i] >= 0.0 || wp <= VEL_TOL) continue;
+        int held[NC];
+        memcpy(held, m->closed, sizeof held);
+        held[j] = 0;
+        Eval flight;
+        evaluate(s, t, m->q, m->v, held, &flight);
+        double acc = dot(NQ, &ev.W[j * NQ], flight.a) + flight.Wdv[j];
+        if (!flight.ok || acc >= 0.0 || wp * wp / (2.0 * -acc) >= PAR(R_ZENO_GAP)) {
             m->closed[j] = 0;
             m->t_close[j] = INFINITY;
             record_event(s, EV_DETACHED, j, t);
