@@ -8,9 +8,10 @@ at one event point (:meth:`Master._event_point`): the sample before the event, t
 blocks' reaction, the sample after it.
 
 At every communication point the master sets every component's inputs from the outputs they are
-connected to, in the order of the feedthrough graph (a component whose outputs depend directly
-on an input is evaluated after the producer of that input), forwarding output derivatives to
-consumers that interpolate their inputs.
+connected to (the exchange): a feed into an input with direct feedthrough after every feed that
+the outputs it reads depend on, the feeds into sampled inputs last; output derivatives are
+forwarded to consumers that interpolate their inputs. A block computes its outputs once per point
+(an input it samples acts from the next point on), and again after an event point.
 
 Our plant FMUs process an event that falls on the end of a step within that step, so at the event
 point the plant is in its post-event state; the sample before the event shows the pre-impact
@@ -459,7 +460,7 @@ class Master:
                 if progress is not None:
                     progress(t, start, stop)
         finally:                        # a run, even one that raised, leaves its states in the pools
-            if locating and saved[0] is not None:
+            if locating and saved and saved[0] is not None:
                 self._free(saved)
         marks = np.array(self._marks)
         return Result(list(self.record), np.array(self._times), np.array(self._rows, dtype=float)[:, self._columns],
