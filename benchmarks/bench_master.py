@@ -14,8 +14,9 @@ in this one process, and is printed next to an agreement figure.
    step printed (the C host is the floor).
 2. Scenarios, ``Scenario(path).run()`` (FMU extraction and instantiation included):
    scenarios/arm_cyclic_pdplus.toml, target: half its wall time at commit 22f393c
-   (ARM_TODAY), and scenarios/billiard_pentagon.toml with event location on and off, target:
-   located / fixed-grid run <= 1.2.
+   (ARM_TODAY), and scenarios/billiard_pentagon.toml with event location on, with only its time
+   events (the controller's jumps) as communication points, and on a fixed grid; target: located
+   / fixed-grid run <= 1.2.
 
     .venv/bin/python benchmarks/bench_master.py             # builds the FMUs first if needed
     .venv/bin/python benchmarks/bench_master.py --repeat 9
@@ -133,10 +134,14 @@ def ball_section(repeat: int, stop: float, tmp: Path) -> None:
 def scenario_section(repeat: int) -> None:
     arm = Scenario(ROOT / "scenarios" / "arm_cyclic_pdplus.toml")
     pentagon = ROOT / "scenarios" / "billiard_pentagon.toml"
+    located = Scenario(pentagon)
     runs = {"arm_cyclic_pdplus": (arm, "arm.impacts"),
-            "billiard_pentagon, located": (Scenario(pentagon), "plant.impacts"),
+            "billiard_pentagon, located": (located, "plant.impacts"),
+            "billiard_pentagon, time events": (located, "plant.impacts"),
             "billiard_pentagon, fixed grid": (Scenario(pentagon, locate_events=False), "plant.impacts")}
-    times = interleaved({name: sc.run for name, (sc, _) in runs.items()}, repeat)
+    contestants = {name: sc.run for name, (sc, _) in runs.items()}
+    contestants["billiard_pentagon, time events"] = time_events_only(located)
+    times = interleaved(contestants, repeat)
     print(f"\n2. Scenario(path).run(), median of {repeat} interleaved runs")
     print(f"   {'scenario':30s} {'steps':>6s} {'rollbacks':>9s} {'events':>6s} {'impacts':>7s} {'checks':>6s} "
           f"{'median [s]':>10s}")
@@ -149,8 +154,23 @@ def scenario_section(repeat: int) -> None:
     t_arm = times["arm_cyclic_pdplus"][0]
     print(f"   arm_cyclic_pdplus wall time: {t_arm:.2f} s = {t_arm / ARM_TODAY:.2f} x its {ARM_TODAY:g} s at 22f393c "
           f"(target <= 0.5)")
-    print(f"   billiard_pentagon located / fixed-grid run: "
-          f"{times['billiard_pentagon, located'][0] / times['billiard_pentagon, fixed grid'][0]:.2f} (target <= 1.2)")
+    t_loc, t_time, t_fixed = (times[f"billiard_pentagon, {k}"][0] for k in ("located", "time events", "fixed grid"))
+    print(f"   billiard_pentagon located / fixed-grid run: {t_loc / t_fixed:.2f} (target <= 1.2)")
+    print(f"   billiard_pentagon located / time events only (the impacts' location alone): {t_loc / t_time:.2f}")
+
+
+def time_events_only(sc: Scenario):
+    """The scenario's run with its time events as communication points but no state event located
+    (a fixed grid, `--no-event-location`, drops both)."""
+    def run():
+        master = sc.master()
+        master.locate_events = False
+        try:
+            return master.run(sc.start, sc.stop)
+        finally:
+            for c in master.components.values():
+                c.close()
+    return run
 
 
 def main():

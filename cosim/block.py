@@ -13,7 +13,9 @@ A block declares its ports and parameters as class attributes and implements ``o
             return {"u": -self.k * u["y"]}
 
 Optional methods: ``start(t)`` (after the parameters are set), ``advance(t, h, u)`` (internal
-state over a communication step), ``next_event(t)`` (the next time event after t),
+state over a communication step), ``next_event(t)`` (the next time event after t; of t and the
+block's state: a block without ``advance`` is asked again only once that time is reached or after
+an event point),
 ``event(t, events, u)`` (called at every event point with the events there, a list of
 :class:`cosim.contract.Event` ``(t, component, kind, contact)`` to compare with
 :class:`cosim.contract.EventKind`, and the inputs after them, i.e. the plant's post-event state;

@@ -417,6 +417,8 @@ class BlockComponent(Component):
         self.t = 0.0
         self._out = None       # the outputs at this point, computed once
         self._through = self._direct_inputs(block)
+        self._methods = {m: getattr(block, m) for m in ("output", "output_derivative", "advance", "next_event", "event")}
+        self._announced = -math.inf      # the time event announced, while it holds
 
     def _direct_inputs(self, block: Block) -> frozenset[str]:
         """The inputs every output depends on at the same instant (Block.feedthrough)."""
@@ -432,7 +434,7 @@ class BlockComponent(Component):
     def _call(self, method: str, *args):
         """A method of the block; what it raises stops the run with the block, method and time."""
         try:
-            return getattr(self.block, method)(*args)
+            return self._methods[method](*args)
         except SimulationError:
             raise
         except Exception as err:
@@ -440,10 +442,10 @@ class BlockComponent(Component):
                                   f"raised {type(err).__name__}: {err}") from err
 
     def resume(self) -> None:
-        self._out = None
+        self._out, self._announced = None, -math.inf
 
     def initialize(self, start_time: float, stop_time: float | None = None) -> None:
-        self.t = start_time
+        self.t, self._announced = start_time, -math.inf
         try:
             self.block.start(start_time)
         except (ValueError, TypeError) as err:      # start() checks the parameters
@@ -528,23 +530,30 @@ class BlockComponent(Component):
     def set_state(self, state) -> None:
         if self._advances:
             self.block.set_state(state[0])
-        self.t, self._out = state[1], state[3]
+        self.t, self._out, self._announced = state[1], state[3], -math.inf
         self.u.clear()
         self.u.update(state[2])
 
     def next_time_event(self, t: float) -> float:
+        # the block's state changes only in advance() and event(): without an advance(), the
+        # time event it announced stays the next one until it is reached or an event point passes
+        if self._announced > t:
+            return self._announced
         te = self._call("next_event", t)
-        if not isinstance(te, (int, float)) or isinstance(te, bool) or math.isnan(te):
+        if type(te) is not float and (not isinstance(te, (int, float)) or isinstance(te, bool)) or te != te:
             raise SimulationError(f"block '{self.name}' ({type(self.block).__name__}).next_event at t = {t:.12g} s "
                                   f"returned {te!r}: a time in seconds, or math.inf for none")
-        return te if te > t else math.inf
+        te = te if te > t else math.inf
+        if not self._advances:
+            self._announced = te
+        return te
 
     def on_event(self, t: float, events: list[Event]) -> None:
         """An event point is a new instant for the block: it reacts (if it has an event method),
         and its outputs are computed again from the inputs as they are after the event."""
         if self.reacts:
             self._call("event", t, events, self.u)
-        self._out = None
+        self._out, self._announced = None, -math.inf
 
 
 def _crosses(before: float, after: float, direction: int) -> bool:
