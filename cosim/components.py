@@ -177,6 +177,7 @@ class FMUComponent(Component):
 
     def resume(self) -> None:
         self._ind_before = self._snap = None
+        self._crossing_at = math.nan
 
     def feedthrough(self, output: str) -> set[str]:
         return self._feedthrough.get(output, set(self.inputs))
