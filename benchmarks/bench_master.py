@@ -13,10 +13,11 @@ in this one process, and is printed next to an agreement figure.
    Targets: master / fmpy per step <= 1/3; located / fixed-grid run <= 1.2; master / C host per
    step printed (the C host is the floor).
 2. Scenarios, ``Scenario(path).run()`` (FMU extraction and instantiation included):
-   scenarios/arm_cyclic_pdplus.toml, target: half its wall time at commit 22f393c
-   (ARM_TODAY), and scenarios/billiard_pentagon.toml with event location on, with only its time
-   events (the controller's jumps) as communication points, and on a fixed grid; target: located
-   / fixed-grid run <= 1.2.
+   scenarios/arm_cyclic_pdplus.toml, and scenarios/billiard_pentagon.toml with event location on,
+   with only its time events (the controller's jumps) as communication points, and on a fixed
+   grid; target: located / fixed-grid run <= 1.2.
+3. arm_cyclic_pdplus at the commit before the event contract (``--baseline``, a git worktree with
+   its own FMUs) and in this tree, each run in a fresh process, interleaved; target: half the time.
 
     .venv/bin/python benchmarks/bench_master.py             # builds the FMUs first if needed
     .venv/bin/python benchmarks/bench_master.py --repeat 9
@@ -25,8 +26,10 @@ in this one process, and is printed next to an agreement figure.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -41,7 +44,7 @@ from cosim.master import Master
 from cosim.scenario import Scenario
 
 ROOT = Path(__file__).resolve().parent.parent
-ARM_TODAY = 18.4   # s: median of 17 runs of arm_cyclic_pdplus at commit 22f393c on a 2-CPU VM (14.7 to 22.3 s)
+BASELINE = "22f393c"    # the commit before the event contract (issue 10's "today")
 
 
 def interleaved(contestants: dict, repeat: int) -> dict:
@@ -151,9 +154,6 @@ def scenario_section(repeat: int) -> None:
         checks = f"{sum(c.passed for c in checks)}/{len(checks)}"
         print(f"   {name:30s} {r.steps:6d} {r.rollbacks:9d} {len(r.events):6d} {r[impacts][-1]:7.0f} {checks:>6s} "
               f"{t:10.3f}")
-    t_arm = times["arm_cyclic_pdplus"][0]
-    print(f"   arm_cyclic_pdplus wall time: {t_arm:.2f} s = {t_arm / ARM_TODAY:.2f} x its {ARM_TODAY:g} s at 22f393c "
-          f"(target <= 0.5)")
     t_loc, t_time, t_fixed = (times[f"billiard_pentagon, {k}"][0] for k in ("located", "time events", "fixed grid"))
     print(f"   billiard_pentagon located / fixed-grid run: {t_loc / t_fixed:.2f} (target <= 1.2)")
     print(f"   billiard_pentagon located / time events only (the impacts' location alone): {t_loc / t_time:.2f}")
@@ -173,16 +173,57 @@ def time_events_only(sc: Scenario):
     return run
 
 
+def baseline_section(commit: str, repeat: int) -> None:
+    """arm_cyclic_pdplus at `commit` (a git worktree with its own FMUs) and here, each run in a
+    fresh process, interleaved: the speed-up against the code before, on the same machine now."""
+    code = ("import time; from cosim.scenario import Scenario; sc = Scenario('scenarios/arm_cyclic_pdplus.toml'); "
+            "t0 = time.perf_counter(); r = sc.run(); print(time.perf_counter() - t0, len(r.events), r.steps)")
+    with tempfile.TemporaryDirectory(prefix="bench_baseline-") as tmp:
+        tree = Path(tmp) / "tree"
+        made = subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), commit],
+                              capture_output=True, text=True)
+        if made.returncode != 0:
+            print(f"\n3. baseline {commit}: not available here ({made.stderr.strip().splitlines()[-1]})")
+            return
+        try:
+            def runner(where: Path):
+                env = {**os.environ, "PYTHONPATH": str(where)}
+
+                def run():
+                    out = subprocess.run([sys.executable, "-c", code], cwd=where, env=env, capture_output=True,
+                                         text=True, check=True).stdout.split()
+                    return float(out[0]), int(out[1]), int(out[2])
+                return run
+            subprocess.run([sys.executable, "-m", "cosim", "build"], cwd=tree, env={**os.environ, "PYTHONPATH": str(tree)},
+                           capture_output=True, check=True)
+            runs = {commit: runner(tree), "this tree": runner(ROOT)}
+            res = {name: [] for name in runs}
+            for _ in range(repeat):
+                for name, fn in runs.items():
+                    res[name].append(fn())
+        finally:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], capture_output=True)
+    med = {name: statistics.median(r[0] for r in v) for name, v in res.items()}
+    print(f"\n3. arm_cyclic_pdplus in a fresh process, at {commit} and here, median of {repeat} interleaved runs")
+    for name, v in res.items():
+        print(f"   {name:12s} {med[name]:8.2f} s  ({v[-1][1]} events, {v[-1][2]} steps; runs {', '.join(f'{r[0]:.2f}' for r in v)})")
+    print(f"   this tree / {commit}: {med['this tree'] / med[commit]:.2f} (target <= 0.5)")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, help="runs of each contestant (default 5, 1 with --quick)")
     ap.add_argument("--quick", action="store_true", help="20 s of ball instead of 200 s, one run of each")
+    ap.add_argument("--baseline", default=BASELINE, help=f"the commit to compare arm_cyclic_pdplus with (default "
+                                                         f"{BASELINE}; '' for none)")
     args = ap.parse_args()
     repeat = args.repeat or (1 if args.quick else 5)
     build_all(log=None)
     with tempfile.TemporaryDirectory(prefix="bench_master-") as tmp:
         ball_section(repeat, 20.0 if args.quick else 200.0, Path(tmp))
     scenario_section(repeat)
+    if args.baseline:
+        baseline_section(args.baseline, repeat)
 
 
 if __name__ == "__main__":
