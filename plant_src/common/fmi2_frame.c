@@ -385,7 +385,7 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 /* ---------------------------------------------------------------- FMU state */
 
 #define STATE_MAGIC "cosimFS"
-#define STATE_VERSION 1u
+#define STATE_VERSION 2u     /* 2: the kernel's per-contact event masks (the event contract) */
 
 typedef struct {
     char magic[8];

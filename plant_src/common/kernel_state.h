@@ -5,6 +5,10 @@
 
 #include "contract.h"   /* the event kinds and the outputs that report them */
 
+#if NC > MAX_CONTACTS
+#error "more contacts than the LCP solver and the contact masks take (MAX_CONTACTS of cosim/contract.py)"
+#endif
+
 typedef struct {
     double q[NQ], v[NQ];
     double h_try;            /* step size the integrator proposes next */
