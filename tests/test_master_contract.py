@@ -33,7 +33,7 @@ def feedback_loop(open_fmu, h0: float, k: float, step: float, stop: float):
 def test_indicator_crossing_and_time_events_in_one_run(open_fmu):
     """CompliantBall dropped from h0 crosses h = 0 at sqrt(2 h0 / g) (free fall: its RK4 is exact);
     the Clock's three time events, one of them 4.5 ms after the touchdown, are logged at their times."""
-    # fails today: IndexError in FMUComponent.event_inside (master.py probes the coincidence after
+    # failed before this change: IndexError in FMUComponent.event_inside (master.py probes the coincidence after
     # a time event with {} as the indicator values before the probe step)
     h0, g, times = 1.0, 9.81, (0.123, 0.456, 0.789)
     ball = FMUComponent("ball", open_fmu("CompliantBall"), {"h0": h0, "g": g}, indicators={"h": -1})
@@ -50,7 +50,7 @@ def test_indicator_crossing_and_time_events_in_one_run(open_fmu):
 
 def test_states_are_snapshots_the_caller_owns(open_fmu):
     """A state taken at 0.1 s survives a second one taken at 0.3 s: each restores its own h, v."""
-    # fails today: AssertionError, set_state(s1) gives h, v at 0.3 s (get_state returns the
+    # failed before this change: AssertionError, set_state(s1) gives h, v at 0.3 s (get_state returns the
     # component's one rollback buffer, which the second call overwrites); free_state is new
     ball = FMUComponent("ball", open_fmu("BouncingBall"))
     read = ball.reader(["h", "v"])
@@ -70,9 +70,9 @@ def test_states_are_snapshots_the_caller_owns(open_fmu):
 def test_recorded_block_output_is_the_input_it_applied(open_fmu):
     """F = -0.5 h with h sampled, on a ball dropped from 1 m that hits the floor near 0.44 s: at
     every row (grid points, both sides of the impact) the recorded gain.u is the ball's input F."""
-    # fails today: AssertionError, gain.u and ball.F differ by up to 0.18 N at grid points (setting
-    # the sampled input gain.y after ball.F was set throws the cached outputs away: the record shows
-    # k h(t), the ball got k h(t - step)
+    # failed before: gain.u and ball.F differed by up to 0.18 N at grid points (setting the sampled
+    # input gain.y after ball.F was set threw the cached outputs away: the record showed k h(t), the
+    # ball got k h(t - step)); fails again if a sampled write resets the block's outputs
     _, r = feedback_loop(open_fmu, h0=1.0, k=-0.5, step=0.1, stop=0.6)
     np.testing.assert_array_equal(r["gain.u"], r["ball.F"])
     assert [e.kind for e in r.events if e.component == "ball"] == [EventKind.IMPACT]
@@ -82,9 +82,9 @@ def test_block_outputs_are_computed_once_per_communication_point(open_fmu):
     """8 steps of 0.125 s, no event but the start (the ball starts 100 m up): output() once at each
     of the 8 points after the start, and twice at the start, an event point (before the blocks
     see the others' initial outputs, and after): 10 calls."""
-    # failed before the latch: 19 calls (1 at the start, 1 more after the start event, then 2 per
-    # step: setting the sampled input gain.y threw the outputs computed for ball.F away and the
-    # record computed them again)
+    # failed before: 19 calls (1 at the start, 1 more after the start event, then 2 per step:
+    # setting the sampled input gain.y threw the outputs computed for ball.F away and the record
+    # computed them again); fails again if a sampled write resets the block's outputs
     n = 8
     master, r = feedback_loop(open_fmu, h0=100.0, k=-0.1, step=0.125, stop=1.0)
     assert len(r.time) == n + 1 and not any(e.component == "ball" for e in r.events)
@@ -124,7 +124,7 @@ def shows_time(message: str, t: float) -> bool:
 
 @pytest.mark.parametrize("block", ["RaisesAfter", "NaNAfter"])
 def test_a_failing_block_stops_the_run_naming_it(tmp_path, fmus, block):
-    # fails today: ImportError (no cosim.errors.SimulationError). Behind it: RaisesAfter's
+    # failed before this change: ImportError (no cosim.errors.SimulationError). Behind it: RaisesAfter's
     # ZeroDivisionError escapes the master bare; NaNAfter's NaN reaches the ball and fails as
     # FMUError "ball: fmi2SetReal failed: 'F' is nan ...", naming neither the block nor its output
     from cosim.errors import SimulationError
@@ -138,7 +138,7 @@ def test_a_failing_block_stops_the_run_naming_it(tmp_path, fmus, block):
 
 
 def test_cosim_run_reports_a_failing_block_in_one_line(tmp_path, fmus, capsys):
-    # fails today: ZeroDivisionError, the block's exception escapes cosim.cli.main with its traceback
+    # failed before this change: ZeroDivisionError, the block's exception escapes cosim.cli.main with its traceback
     from cosim.cli import main
     sc = faulty_scenario(tmp_path, "RaisesAfter")
     status = main(["run", str(sc.path)])
