@@ -252,32 +252,18 @@ class FMUComponent(Component):
                 calls.append((getattr(self._fmi, f"fmi2Get{type_}"), vrs, c_size_t(len(pos)),
                               (ctype * len(pos))(), pos))
         comp = self._c
-        # names grouped by type (as plan_reads orders them) are one slice per call
-        grouped = [p for *_, pos in calls for p in pos] == list(range(len(names)))
-        if grouped and len(calls) == 1:
-            (fn, vrs, n, buf, _), = calls
+        # the values come grouped by type; names grouped so (as plan_reads orders them) need no reordering
+        grouped = [p for *_, pos in calls for p in pos]
+        place = None if grouped == list(range(len(names))) else [grouped.index(i) for i in range(len(names))]
+        fns = [(fn, vrs, n, buf) for fn, vrs, n, buf, _ in calls]
 
-            def read():
+        def read():
+            out = []
+            for fn, vrs, n, buf in fns:
                 if fn(comp, vrs, n, buf) > 1:
                     raise self._failed(fn.__name__)
-                return buf[:]
-        elif grouped and len(calls) == 2:
-            (fa, va, na, ba, _), (fb, vb, nb, bb, _) = calls
-
-            def read():
-                if fa(comp, va, na, ba) > 1 or fb(comp, vb, nb, bb) > 1:
-                    raise self._failed(f"{fa.__name__}/{fb.__name__}")
-                return ba[:] + bb[:]
-        else:
-            out = [0.0] * len(names)
-
-            def read():
-                for fn, vrs, n, buf, pos in calls:
-                    if fn(comp, vrs, n, buf) > 1:
-                        raise self._failed(fn.__name__)
-                    for p, v in zip(pos, buf):
-                        out[p] = v
-                return list(out)
+                out += buf[:]
+            return out if place is None else [out[k] for k in place]
         return read
 
     def output_derivative(self, name: str) -> float | None:
@@ -416,7 +402,7 @@ class BlockComponent(Component):
         self._advances = type(block).advance is not Block.advance
         self.u = {n: (0.0 if s is None else s) for n, s in block.inputs.items()}
         self.t = 0.0
-        self._out = None       # the outputs at this point, computed once
+        self._out = self._dout = None       # the outputs and their derivatives at this point, computed once
         self._through = self._direct_inputs(block)
         self._methods = {m: getattr(block, m) for m in ("output", "output_derivative", "advance", "next_event", "event")}
         self._announced = -math.inf      # the time event announced, while it holds
@@ -442,8 +428,14 @@ class BlockComponent(Component):
             raise SimulationError(f"block '{self.name}' ({type(self.block).__name__}).{method} at t = {self.t:.12g} s "
                                   f"raised {type(err).__name__}: {err}") from err
 
+    def _new_point(self) -> None:
+        """The outputs (and their derivatives) are to be computed again, and the next time event
+        asked again where that matters."""
+        self._out = self._dout = None
+
     def resume(self) -> None:
-        self._out, self._announced = None, -math.inf
+        self._new_point()
+        self._announced = -math.inf
 
     def initialize(self, start_time: float, stop_time: float | None = None) -> None:
         self.t, self._announced = start_time, -math.inf
@@ -454,7 +446,7 @@ class BlockComponent(Component):
         except Exception as err:
             raise SimulationError(f"block '{self.name}' ({type(self.block).__name__}).start at t = {start_time:.12g} s "
                                   f"raised {type(err).__name__}: {err}") from err
-        self._out = None
+        self._new_point()
 
     def feedthrough(self, output: str) -> frozenset[str]:
         return self._through
@@ -468,6 +460,8 @@ class BlockComponent(Component):
             def write(vals, ds=None):
                 if self._out is None:
                     self._outputs()
+                if self.provides_derivatives and self._dout is None:
+                    self._derivatives()
                 for i, n in pairs:
                     u[n] = vals[i]
             return write
@@ -479,7 +473,7 @@ class BlockComponent(Component):
                     u[n] = vals[i]
                     changed = True
             if changed:
-                self._out = None
+                self._new_point()
         return write_direct
 
     def _outputs(self) -> dict:
@@ -508,30 +502,37 @@ class BlockComponent(Component):
             return [out[n] for n in names]
         return read
 
+    def _derivatives(self) -> dict:
+        """d/dt of the outputs over the coming step, computed once per point (like the outputs)."""
+        if self._dout is None:
+            d = self._call("output_derivative", self.t, self.u)
+            if d is not None and not isinstance(d, dict):
+                raise SimulationError(f"block '{self.name}' ({type(self.block).__name__}).output_derivative at "
+                                      f"t = {self.t:.12g} s returned {d!r}, not None or a dict of output derivatives")
+            self._dout = d or {}
+        return self._dout
+
     def output_derivative(self, name: str) -> float | None:
-        d = self._call("output_derivative", self.t, self.u)
-        if d is not None and not isinstance(d, dict):
-            raise SimulationError(f"block '{self.name}' ({type(self.block).__name__}).output_derivative at "
-                                  f"t = {self.t:.12g} s returned {d!r}, not None or a dict of output derivatives")
-        return None if d is None else d.get(name)
+        return self._derivatives().get(name) if self.provides_derivatives else None
 
     def step(self, t: float, h: float) -> StepReport:
         if self._advances:
             self._call("advance", t, h, self.u)
         self.t = t + h
-        self._out = None
+        self._new_point()
         return QUIET
 
     def get_state(self, reuse=None):
         # a block changes its own state only in advance() and event(); event() runs after the
-        # master's decision to roll back, so a block without advance() needs only (t, u)
+        # master's decision to roll back, so a block without advance() needs only (t, u) and the
+        # outputs it holds at this point
         inner = self.block.get_state() if self._advances else None
         return inner, self.t, dict(self.u), self._out
 
     def set_state(self, state) -> None:
         if self._advances:
             self.block.set_state(state[0])
-        self.t, self._out, self._announced = state[1], state[3], -math.inf
+        self.t, self._out, self._dout, self._announced = state[1], state[3], None, -math.inf
         self.u.clear()
         self.u.update(state[2])
 
@@ -554,7 +555,8 @@ class BlockComponent(Component):
         and its outputs are computed again from the inputs as they are after the event."""
         if self.reacts:
             self._call("event", t, events, self.u)
-        self._out, self._announced = None, -math.inf
+        self._new_point()
+        self._announced = -math.inf
 
 
 def _crosses(before: float, after: float, direction: int) -> bool:

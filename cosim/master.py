@@ -360,8 +360,10 @@ class Master:
         self.steps += 1
         return [c.step(t, t_end - t) for c in self.components.values()]
 
-    def _save(self) -> list:
-        return [c.get_state() for c in self.components.values()]
+    def _save(self, reuse: list | None = None) -> list:
+        """Every component's state; `reuse`, states the caller owns and no longer needs, are
+        refreshed in their place."""
+        return [c.get_state(s) for c, s in zip(self.components.values(), reuse or [None] * len(self.components))]
 
     def _restore(self, saved: list) -> None:
         for c, s in zip(self.components.values(), saved):
@@ -427,7 +429,7 @@ class Master:
         self._react(start, [Event(start, "master", EventKind.START)] + timed)
         self._sample(start, POINT)
         t, n, h = start, 1, self.step_size
-        saved = [None] * len(comps)      # the states before each step, kept and refreshed in place
+        saved = None                     # the states before each step, kept and refreshed in place
         try:
             while t < stop - eps:
                 t_grid = min(start + n * h, stop)
@@ -436,9 +438,8 @@ class Master:
                     continue
                 t_next, timed = self._plan(t, t_grid, eps) if self._timed else (t_grid, [])    # plan
                 if locating:
-                    saved = [c.get_state(s) for c, s in zip(comps, saved)]
-                reports = [c.step(t, t_next - t) for c in comps]                               # step
-                self.steps += 1
+                    saved = self._save(saved)
+                reports = self._step(t, t_next)                                                # step
                 quiet = not timed and reports == self._quiet
                 if locating and not quiet:                                       # report, roll back
                     t_next, timed, reports = self._locate(t, t_next, timed, saved, reports, stop)
@@ -460,7 +461,7 @@ class Master:
                 if progress is not None:
                     progress(t, start, stop)
         finally:                        # a run, even one that raised, leaves its states in the pools
-            if locating and saved and saved[0] is not None:
+            if saved is not None:
                 self._free(saved)
         marks = np.array(self._marks)
         return Result(list(self.record), np.array(self._times), np.array(self._rows, dtype=float)[:, self._columns],

@@ -252,8 +252,16 @@ def test_both_samples_of_an_impact(open_fmu):
         assert r.time[prev] < t_ev and r.side[prev] == 0
         v_pre = r["ball.v_pre"][after]
         assert v_pre < -1.0
-        # before: the pre-impact velocity, what the block held, the inputs that acted
-        assert r["ball.v"][before] == r["ball.v_pre"][before] == v_pre
+        # before: the pre-impact velocity (the flight's, integrated here from the recorded force,
+        # held over each step, m = 1), what the block held, the inputs that acted
+        assert r["ball.v"][before] == v_pre
+        if k == 0:
+            assert abs(r["ball.v"][before] + math.sqrt(2 * GBALL * H0)) <= 1e-12
+        else:
+            start = np.flatnonzero(r.time == impacts[k - 1])[-1]
+            flight = r["ball.v"][start] + sum((r["ball.F"][j] - GBALL) * (r.time[j + 1] - r.time[j])
+                                              for j in range(start, before))
+            assert abs(r["ball.v"][before] - flight) <= 1e-12
         assert r["push.F"][before] == r["push.F"][prev]
         for name in ("push.h", "push.v", "ball.F"):
             assert r[name][before] == r[name][prev], name
@@ -261,7 +269,6 @@ def test_both_samples_of_an_impact(open_fmu):
         assert abs(r["ball.v"][after] + E * v_pre) <= 1e-12
         assert r["push.h"][after] == r["ball.h"][after] and r["push.v"][after] == r["ball.v"][after]
         if k == 0:
-            assert abs(v_pre + math.sqrt(2 * GBALL * H0)) <= 1e-12
             assert abs(t_ev - math.sqrt(2 * H0 / GBALL)) <= 1e-12
         else:
             # the held-outputs branch matters here: the block's output at t_ev from the same inputs
