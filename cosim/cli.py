@@ -1,6 +1,6 @@
 """The ``cosim`` command line; each command is a thin layer over the API of the same name.
 
-    cosim build [--force] [DIR ...]       C sources -> fmus/*.fmu (cosim.build.build_all)
+    cosim build [--force] [--out DIR] [--counters] [DIR ...]   C sources -> fmus/*.fmu (cosim.build.build_all)
     cosim list                            FMUs, their variables, and the scenarios
     cosim run SCENARIO [options]          a scenario: CSV, plots, checks (cosim.scenario.Scenario)
     cosim check SCENARIO [--variant V]    run a scenario's checks; exit 0 only if all hold
@@ -180,7 +180,9 @@ def cmd_regress(args) -> int:
 
 def cmd_build(args) -> int:
     roots = [Path(d) for d in args.dirs] or None
-    build_all(roots, force=args.force)
+    from .build import COUNTER_FLAGS
+    build_all(roots, out_dir=Path(args.out) if args.out else None, force=args.force,
+              extra_flags=COUNTER_FLAGS if args.counters else ())
     return 0
 
 
@@ -260,6 +262,9 @@ def make_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("build", help="compile plant_src/ and controllers/ into fmus/*.fmu")
     p.add_argument("dirs", nargs="*", help="folders holding model folders (default: plant_src controllers)")
     p.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    p.add_argument("--out", metavar="DIR", help="folder of the FMUs (default: fmus/)")
+    p.add_argument("--counters", action="store_true",
+                   help="count the kernel's work (cosim_counters; for benchmarks, never for shipping)")
     p.set_defaults(func=cmd_build)
     p = sub.add_parser("list", help="FMUs and their variables")
     p.set_defaults(func=cmd_list)

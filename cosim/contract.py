@@ -136,6 +136,19 @@ KERNEL_PARAMETERS = (
     ("zeno_gap", 1e-10, "m", "an accumulation of impacts is summed once the next bounce would rise less than this"),
 )
 
+# What the kernel counts in a build with counters (``cosim build --counters``; never in the shipped
+# binaries), read by benchmarks through ``cosim_counters`` (cosim.fmu.read_counters).
+KERNEL_COUNTERS = (
+    ("trials", "integrator trial steps computed (accepted and rejected)"),
+    ("accepted", "integrator steps accepted"),
+    ("replayed", "trial steps replayed from the record of an earlier doStep instead of computed"),
+    ("served", "communication points served from the dense output of the last accepted step"),
+    ("rhs", "right-hand side evaluations of the integrator"),
+    ("evaluations", "evaluations of the mechanics (M, F, gaps, Jacobian, multipliers) of any purpose"),
+    ("gap_evaluations", "evaluations of the gaps alone (event location on the dense output)"),
+)
+
+
 def contacts_in(mask: int, names: tuple[str, ...]) -> list[str]:
     """The contacts whose bits are set in a contact mask."""
     return [name for j, name in enumerate(names) if mask >> j & 1]
@@ -167,7 +180,9 @@ def c_header() -> str:
              "/* kinds of kernel event (the index of each kind's contact masks is its code - 1) */",
              "enum { " + ", ".join(f"EV_{k.c_name} = {k.code}" for k in KERNEL_KINDS) + " };",
              f"#define N_EVENT_KINDS {len(KERNEL_KINDS)}",
-             f"#define MAX_CONTACTS {MAX_CONTACTS}", ""]
+             f"#define MAX_CONTACTS {MAX_CONTACTS}", "",
+             "/* the kernel's counters (in builds with -DCOSIM_COUNTERS) */",
+             "enum { " + ", ".join(f"CNT_{n.upper()}" for n, _ in KERNEL_COUNTERS) + ", N_COUNTERS };", ""]
     lines.append("/* the kernel's names for the indices of its tolerances and of the outputs of a step (the build"
                  " makes V_<name> and Z_<name>) */")
     lines += [f"#define R_{name.upper()} V_{name}" for name, *_ in KERNEL_PARAMETERS]

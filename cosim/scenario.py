@@ -78,6 +78,17 @@ def _of_type(value, types) -> bool:
     return isinstance(value, types)
 
 
+def _valid_values(v, value) -> str | None:
+    """None if `value` fits the FMI type of the FMU variable `v`, else what would. Integers may come
+    as integral floats and Booleans as 0 or 1, since `--set` passes every value as a float."""
+    if v.type == "Boolean" and not (isinstance(value, bool) or value in (0, 1)):
+        return "true or false"
+    if v.type == "Integer" and (isinstance(value, bool) or not (isinstance(value, int) or float(value).is_integer())):
+        bounds = ", ".join(f"{k} {b}" for k, b in (("min", v.min), ("max", v.max)) if b is not None)
+        return f"an integer{f' ({bounds})' if bounds else ''}"
+    return None
+
+
 def _type_name(types) -> str:
     return types if isinstance(types, str) else " or ".join(t.__name__ for t in types)
 
@@ -338,6 +349,10 @@ class Scenario:
                         valid = ", ".join(n for n, x in fmu.variables.items() if x.causality in ("parameter", "input"))
                         raise ScenarioError(f"{self.path}: {where}.parameters.{pname}: {fmu.md.modelName} has no "
                                             f"parameter or input '{pname}' (valid: {valid})")
+                    valid = _valid_values(v, value)
+                    if valid:
+                        raise ScenarioError(f"{self.path}: {where}.parameters.{pname} = {value!r}: {fmu.md.modelName}'s "
+                                            f"'{pname}' is {'an' if v.type == 'Integer' else 'a'} {v.type} {v.causality}: give {valid}")
                 indicators = self.indicators.get(name, {})
                 out[name] = FMUComponent(name, fmu, params, indicators={k: int(d) for k, d in indicators.items()})
             else:

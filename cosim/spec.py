@@ -9,9 +9,19 @@ A spec names, for a plant:
 - ``[[coordinates]]``: ``q`` and ``v`` names, units, start values ``q0`` and ``v0`` (they become
   the parameters ``<q>0`` and ``<v>0``), descriptions;
 - ``[[contacts]]``: ``name``, the ``restitution`` parameter, optional output names ``lambda``,
-  ``closed``, ``impulse``, ``gap``;
+  ``closed``, ``impulse``, ``gap``, and an optional ``switch``: the name of a Boolean parameter;
+  while it is false the contact does not exist for the kernel (the build writes the parameter's
+  index in ``b`` into ``IDX_CONTACT_SWITCH``, -1 for a contact that is always on);
 - ``[[parameters]]``, ``[[inputs]]``, ``[[outputs]]`` with ``name``, ``start``, ``unit``,
   ``min``/``max``/``positive`` and ``description``.
+
+A parameter has a ``type``: ``"Real"`` (the default; inputs and outputs are always Real),
+``"Integer"`` (an integer ``start``, integer ``min``/``max``, no ``unit`` or ``positive``) or
+``"Boolean"`` (``start = true`` or ``false``, no ``unit``, ``min``, ``max`` or ``positive``). C reads
+a Real parameter as ``r[V_name]``, an Integer one as ``z[Z_name]``, a Boolean one as ``b[B_name]``
+(a plant, which sees only ``p = r``, through ``PAR_INT(p, name)`` and ``PAR_BOOL(p, name)`` of
+model.h). A name whose macro contract.h or model.h already defines (``Z_IMPACTS``, ``V_FIXED``, ...)
+is refused.
 
 A controller (``kind = "controller"``, a folder of ``controllers/``) has no coordinates or
 contacts; its C file implements the model interface (model.h) itself. Its outputs say whether
@@ -28,7 +38,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .contract import (KERNEL_PARAMETERS, MAX_CONTACTS, PRE_SUFFIX, STEP_OUTPUTS, TIME_EVENT_OUTPUT,
-                       contact_mask_outputs)
+                       c_header, contact_mask_outputs)
 from .errors import read_toml
 
 
@@ -96,26 +106,62 @@ def _check_keys(table: dict, allowed: set[str], where: str, path: Path):
 
 
 NUMBER = (int, float)
-VAR_KEYS = {"name", "start", "unit", "min", "max", "positive", "description", "variability", "feedthrough"}
+VAR_KEYS = {"name", "start", "unit", "min", "max", "positive", "description", "variability", "feedthrough", "type"}
+TYPES = ("Real", "Integer", "Boolean")
+# the keys each type of parameter takes besides name, start, description and variability
+TYPE_KEYS = {"Real": {"unit", "min", "max", "positive"}, "Integer": {"min", "max"}, "Boolean": set()}
+TYPE_START = {"Real": "a finite number", "Integer": "a 32-bit integer (e.g. 3, not 3.0)", "Boolean": "true or false"}
+
+
+def _typed_start(value, type_: str) -> bool:
+    if type_ == "Boolean":
+        return isinstance(value, bool)
+    if isinstance(value, bool):
+        return False
+    if type_ == "Integer":
+        return isinstance(value, int) and -2**31 <= value < 2**31    # an fmi2Integer, a C int
+    return isinstance(value, NUMBER) and math.isfinite(value)
 
 
 def _user_variable(entry: dict, causality: str, where: str, path: Path) -> Variable:
     _check_keys(entry, VAR_KEYS, where, path)
     name = _need(entry, "name", where, path)
+    type_ = entry.get("type", "Real")
+    if type_ != "Real" and causality != "parameter":
+        raise SpecError(f"{path}: {where}.type = {type_!r}: only [[parameters]] take a type (inputs and outputs are Real)")
+    if type_ not in TYPES:
+        raise SpecError(f"{path}: {where}.type = {type_!r} (valid: {', '.join(map(repr, TYPES))}; default 'Real')")
+    for key in sorted(set(entry) & (TYPE_KEYS["Real"] - TYPE_KEYS[type_])):
+        valid = ", ".join(sorted(TYPE_KEYS[type_] | {"name", "start", "description", "variability", "type"}))
+        raise SpecError(f"{path}: {where}.{key}: a {type_} parameter takes no '{key}' (valid keys: {valid})")
     if causality == "output":
         start = None
-    else:
+    elif type_ == "Real":
         start = float(_need(entry, "start", where, path, NUMBER))
+        if not math.isfinite(start):
+            raise SpecError(f"{path}: {where}.start = {start!r} must be a finite number")
+    else:
+        if "start" not in entry:
+            raise SpecError(f"{path}: {where} lacks the key 'start' ({TYPE_START[type_]})")
+        start = entry["start"]
+        if not _typed_start(start, type_):
+            raise SpecError(f"{path}: {where}.start = {start!r}: the start value of a {type_} parameter must be "
+                            f"{TYPE_START[type_]}")
     for bound in ("min", "max"):
-        if bound in entry and not (isinstance(entry[bound], (int, float)) and math.isfinite(entry[bound])):
-            raise SpecError(f"{path}: {where}.{bound} = {entry[bound]!r} must be a finite number")
-    if start is not None and not math.isfinite(start):
-        raise SpecError(f"{path}: {where}.start = {start!r} must be a finite number")
+        if bound in entry and not _typed_start(entry[bound], type_):
+            raise SpecError(f"{path}: {where}.{bound} = {entry[bound]!r} must be {TYPE_START[type_]}")
+    if type_ == "Integer":
+        lo, hi = entry.get("min"), entry.get("max")
+        if lo is not None and hi is not None and lo > hi:
+            raise SpecError(f"{path}: {where}: min = {lo} > max = {hi}")
+        if lo is not None and start < lo or hi is not None and start > hi:
+            bounds = " and ".join(f"{k} = {b}" for k, b in (("min", lo), ("max", hi)) if b is not None)
+            raise SpecError(f"{path}: {where}.start = {start} is outside its {bounds}")
     variability = entry.get("variability", "fixed" if causality == "parameter" else "continuous")
     valid = {"parameter": ("fixed", "tunable"), "input": ("continuous",), "output": ("continuous", "discrete")}[causality]
     if variability not in valid:
         raise SpecError(f"{path}: {where}.variability = {variability!r} (valid: {', '.join(valid)})")
-    return Variable(name=name, type="Real", causality=causality, variability=variability,
+    return Variable(name=name, type=type_, causality=causality, variability=variability,
                     description=entry.get("description", ""), unit=entry.get("unit"), start=start,
                     min=entry.get("min"), max=entry.get("max"), positive=bool(entry.get("positive", False)),
                     feedthrough=bool(entry.get("feedthrough", False)))
@@ -188,14 +234,19 @@ def load_spec(path: str | Path) -> Spec:
         out(c["v"], c.get("v_description", c["v"]), c.get("v_unit"))
     for c in coords:
         out(c["v"] + PRE_SUFFIX, f"{c['v']} just before the last impact", c.get("v_unit"), variability="discrete")
-    restitutions = {v.name for v in variables if v.causality == "parameter"}
+    restitutions = {v.name for v in variables if v.causality == "parameter" and v.type == "Real"}
+    switches = {v.name for v in variables if v.causality == "parameter" and v.type == "Boolean"}
     for i, c in enumerate(contacts):
         where = f"contacts[{i}]"
-        _check_keys(c, {"name", "restitution", "lambda", "closed", "impulse", "gap", "description"}, where, path)
+        _check_keys(c, {"name", "restitution", "lambda", "closed", "impulse", "gap", "description", "switch"}, where, path)
         name = _need(c, "name", where, path)
         e = _need(c, "restitution", where, path)
         if e not in restitutions:
-            raise SpecError(f"{path}: {where}.restitution = {e!r} names no parameter (parameters: {', '.join(sorted(restitutions))})")
+            raise SpecError(f"{path}: {where}.restitution = {e!r} names no parameter (Real parameters: {', '.join(sorted(restitutions))})")
+        if "switch" in c and _need(c, "switch", where, path) not in switches:
+            known = ", ".join(sorted(switches)) or 'none: declare one in [[parameters]] with type = "Boolean"'
+            raise SpecError(f"{path}: {where}.switch = {c['switch']!r} names no Boolean parameter (Boolean parameters: {known})")
+        c.setdefault("switch", None)
         c.setdefault("gap", f"gap_{name}")
         c.setdefault("lambda", f"lambda_{name}")
         c.setdefault("impulse", f"impulse_{name}")
@@ -222,6 +273,12 @@ def _number(spec: Spec, variables: list[Variable], path: Path) -> Spec:
             raise SpecError(f"{path}: variable '{v.name}' is defined twice (names must be unique, including the "
                             f"kernel's: {', '.join(k[0] for k in KERNEL_PARAMETERS)}, {', '.join(o.name for o in STEP_OUTPUTS)}, ...)")
         seen[v.name] = v
+    reserved = _reserved_macros()
+    for v in variables:
+        for macro in (PREFIX[v.type] + v.name, *(("U_" + v.name,) if v.causality == "input" else ())):
+            if macro in reserved:
+                raise SpecError(f"{path}: variable '{v.name}' would make the C macro {macro}, which contract.h or "
+                                f"model.h already defines: choose another name")
     counters = {"Real": 0, "Integer": 0, "Boolean": 0}
     for vr, v in enumerate(variables):
         v.vr = vr
@@ -229,3 +286,16 @@ def _number(spec: Spec, variables: list[Variable], path: Path) -> Spec:
         counters[v.type] += 1
     spec.variables = variables
     return spec
+
+
+# the prefix of each type's index macros in model_spec.h (V_x: r[V_x], Z_x: z[Z_x], B_x: b[B_x])
+PREFIX = {"Real": "V_", "Integer": "Z_", "Boolean": "B_"}
+# names model.h declares that an index macro could take (its enums of variabilities, types, ...)
+MODEL_H_NAMES = {"T_REAL", "T_INTEGER", "T_BOOLEAN", "C_PARAMETER", "C_INPUT", "C_OUTPUT", "C_LOCAL", "V_FIXED",
+                 "V_TUNABLE", "V_DISCRETE", "V_CONTINUOUS", "F_POSITIVE", "F_HAS_MIN", "F_HAS_MAX"}
+
+
+def _reserved_macros() -> set[str]:
+    """The C names an index macro must not take: the macros of contract.h (Z_IMPACTS, R_RTOL, ...),
+    which map the kernel's names to the generated ones, and model.h's enums."""
+    return MODEL_H_NAMES | set(re.findall(r"#define (\w+)", c_header()))

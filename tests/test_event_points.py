@@ -99,7 +99,7 @@ def arm_sliding_into_wall(x0, vx0, x_w, en, tau):
     tau from a TorqueLog block."""
     q0 = elbow_below(x0)
     v0 = np.linalg.solve(tip_jacobian(q0), [vx0, 0.0])       # tip velocity along the ground
-    params = dict(en=en, wall=1.0, x_w=x_w, theta10=q0[0], theta20=q0[1], omega10=v0[0], omega20=v0[1])
+    params = dict(en=en, wall=True, x_w=x_w, theta10=q0[0], theta20=q0[1], omega10=v0[0], omega20=v0[1])
     return q0, v0, params
 
 

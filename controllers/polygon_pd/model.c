@@ -15,15 +15,12 @@ static void polygon(double N, double t, double *qd, double *vd) {
 }
 
 int model_initialize(FmuState *s, Message *err) {
-    double N = s->r[V_N];
-    if (N != floor(N)) {
-        message_set(err, "'N' = %g must be an integer >= 2 (the number of sides of the polygon)", N);
-        return 0;
-    }
+    (void)s; (void)err;   /* N is an Integer parameter: the frame has checked its range (N >= 3) */
     return 1;
 }
 
-int model_do_step(FmuState *s, double t_end, Message *err) {
+int model_do_step(FmuState *s, ModelWork *w, double t_end, Message *err) {
+    (void)w;
     (void)err;
     s->time = t_end;  /* a static law: nothing to integrate */
     return 1;
@@ -32,7 +29,7 @@ int model_do_step(FmuState *s, double t_end, Message *err) {
 void model_outputs(FmuState *s) {
     double u[NU], qd[2], vd[2], a = s->r[V_alpha];
     frame_inputs_at(s, s->time, u);
-    polygon(s->r[V_N], s->time, qd, vd);
+    polygon((double)s->z[Z_N], s->time, qd, vd);
     double ex = u[U_x] - qd[0], ey = u[U_y] - qd[1];
     s->r[V_ux] = -2.0 * a * (u[U_vx] - vd[0]) - a * a * ex;
     s->r[V_uy] = -2.0 * a * (u[U_vy] - vd[1]) - a * a * ey;

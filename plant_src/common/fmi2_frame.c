@@ -36,6 +36,7 @@ typedef struct {
     double stop_time;
     int stop_time_defined;
     FmuState s;
+    ModelWork work;          /* the model's, beside its state: not saved with it */
 } Instance;
 
 /* ---------------------------------------------------------------- messages and logging */
@@ -186,7 +187,18 @@ static int refresh_outputs(Instance *in, const char *fn) {
 static int validate(Instance *in, Message *err) {
     for (int vr = 0; vr < NVARS; vr++) {
         const VarInfo *v = &MODEL_VARS[vr];
-        if (v->type != T_REAL || (v->causality != C_PARAMETER && v->causality != C_INPUT)) continue;
+        if (v->causality != C_PARAMETER && v->causality != C_INPUT) continue;
+        if (v->type == T_INTEGER) {   /* its range: the spec's integer min and max, stored as doubles */
+            int z = in->s.z[v->index], low = (v->flags & F_HAS_MIN) && z < v->min, high = (v->flags & F_HAS_MAX) && z > v->max;
+            if (!low && !high) continue;
+            if ((v->flags & F_HAS_MIN) && (v->flags & F_HAS_MAX))
+                message_set(err, "Integer parameter '%s' = %d is outside its range: it must be an integer from %.0f to %.0f",
+                            v->name, z, v->min, v->max);
+            else if (low) message_set(err, "Integer parameter '%s' = %d must be an integer >= %.0f", v->name, z, v->min);
+            else message_set(err, "Integer parameter '%s' = %d must be an integer <= %.0f", v->name, z, v->max);
+            return 0;
+        }
+        if (v->type != T_REAL) continue;
         double x = in->s.r[v->index];
         if (!isfinite(x)) { message_set(err, "'%s' is %g: it must be a finite number", v->name, x); return 0; }
         if ((v->flags & F_POSITIVE) && !(x > 0.0)) { message_set(err, "'%s' = %g must be > 0", v->name, x); return 0; }
@@ -257,6 +269,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     memcpy(in, &tmp, sizeof tmp);
     in->logging_on = loggingOn;
     in->state = S_INSTANTIATED;
+    in->s.stop_time = INFINITY;
     model_start_values(&in->s);
     return in;
 }
@@ -281,6 +294,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
     for (int i = 0; i < NU; i++) in->s.t_input[i] = startTime;
     in->stop_time_defined = stopTimeDefined;
     in->stop_time = stopTime;
+    in->s.stop_time = stopTimeDefined ? stopTime : INFINITY;
     return fmi2OK;
 }
 
@@ -311,6 +325,8 @@ fmi2Status fmi2Reset(fmi2Component c) {
     ENTER("fmi2Reset", S_ANY_BUT_FATAL)
     in->state = S_INSTANTIATED;
     memset(&in->s, 0, sizeof in->s);
+    memset(&in->work, 0, sizeof in->work);
+    in->s.stop_time = INFINITY;
     model_start_values(&in->s);
     return fmi2OK;
 }
@@ -571,7 +587,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
         return fail(in, fn, "the step to %.17g s goes past the stopTime %.17g s set in fmi2SetupExperiment", t_end, in->stop_time);
     Message err = {{0}};
     in->s.time = currentCommunicationPoint;
-    if (!model_do_step(&in->s, t_end, &err))
+    if (!model_do_step(&in->s, &in->work, t_end, &err))
         return fail(in, fn, "%s", err.text);
     in->s.outputs_valid = 0;
     return fmi2OK;
@@ -631,3 +647,16 @@ fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2Stri
     if (status_query(in, "fmi2GetStringStatus", s) != fmi2OK) return fmi2Error;
     return not_provided(in, "fmi2GetStringStatus", "no String status is provided (doStep is synchronous)");
 }
+
+/* ---------------------------------------------------------------- counters (builds for benchmarks) */
+
+#if defined(COSIM_COUNTERS) && defined(MODEL_HAS_COUNTERS)
+void model_counters(const ModelWork *w, long long *out, int n);
+/* The kernel's counters since instantiation, in the order of cosim/contract.py KERNEL_COUNTERS;
+ * only in a build with counters (cosim build --counters), never in the shipped binaries. */
+__attribute__((visibility("default"))) int cosim_counters(fmi2Component c, long long *out, int n) {
+    if (!c || !out) return -1;
+    model_counters(&((Instance *)c)->work, out, n);
+    return N_COUNTERS;
+}
+#endif

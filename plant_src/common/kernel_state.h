@@ -1,13 +1,30 @@
-/* State of the nonsmooth kernel: the part of the FMU state that a mechanical plant evolves.
+/* State of the nonsmooth kernel: the part of the FMU state that a mechanical plant evolves, and
+ * the work area an instance keeps beside it (never part of a saved state).
  * Included by the generated model_spec.h after the sizes NQ (coordinates) and NC (contacts). */
 #ifndef COSIM_KERNEL_STATE_H
 #define COSIM_KERNEL_STATE_H
 
-#include "contract.h"   /* the event kinds and the outputs that report them */
+#include "contract.h"   /* the event kinds, the outputs that report them, the counters */
 
 #if NC > MAX_CONTACTS
 #error "more contacts than the LCP solver and the contact masks take (MAX_CONTACTS of cosim/contract.py)"
 #endif
+
+#define NY (2 * NQ)     /* the integrator's state y = (q, v) */
+
+/* One accepted (or trial) step of the Dormand-Prince 5(4) pair with its dense output. */
+typedef struct {
+    double t0, h;
+    double y0[NY], y1[NY];
+    double rc[5][NY];        /* dense output coefficients (Hairer, Norsett & Wanner, Sec. II.6) */
+} Step;
+
+/* The inputs as functions of time over a step: value r at t_input plus the derivatives du. */
+typedef struct {
+    double u[NU > 0 ? NU : 1];
+    double du[NU > 0 ? NU : 1][MAX_INPUT_ORDER];
+    double t_input[NU > 0 ? NU : 1];
+} InputFunctions;
 
 typedef struct {
     double q[NQ], v[NQ];
@@ -27,8 +44,47 @@ typedef struct {
     double impulse[NC];      /* impulses of the last impact */
     double t_loop;           /* guard against a loop of events that makes no progress in time */
     int n_loop;
+    /* Dense-output serving: when the last accepted step reaches past the communication point,
+     * (q, v) are its dense output at `time` and the integrator goes on from pending.y1. It stays
+     * valid while the inputs are the functions it was computed with. */
+    int has_pending;
+    Step pending;
+    double pending_end;      /* the time its end stands for (a stop it was cut at, exactly) */
+    int pending_stop;        /* it was cut at a stop: the state is settled at its end */
+    double pending_event;    /* the earliest event find_event located on it (> its end if none) */
+    int pending_gap;         /* the open contact whose gap gave it, -1 if none */
+    InputFunctions pending_inputs;
+    unsigned long long pending_params;
+    int lookahead;           /* steps may reach past the communication point (inputs were unchanged) */
+    InputFunctions last_inputs;   /* the inputs of the last doStep */
 } MechState;
 
+/* Replay: the trials of the last steps, keyed by everything they depend on. A step retaken after
+ * a rollback to a state already stepped from, with the same inputs and parameters, is replayed. */
+#define REPLAY_SLOTS 64
+typedef struct {
+    int used;
+    double t, h, y[NY];
+    int closed[NC];
+    unsigned long long params;   /* hash of the Real parameters */
+    InputFunctions inputs;
+    double err;                  /* scaled error norm of the trial, -1 if the mechanics failed */
+    Step st;                     /* when accepted (err <= 1) */
+    double event;
+    int gap;
+} ReplaySlot;
+
+typedef struct {
+    ReplaySlot slot[REPLAY_SLOTS];
+    int next;
+    unsigned long long params;   /* the hash for the doStep in progress */
+#ifdef COSIM_COUNTERS
+    long long count[N_COUNTERS];
+#endif
+} KernelWork;
+
 #define MODEL_STATE_TYPE MechState
+#define MODEL_WORK_TYPE KernelWork
+#define MODEL_HAS_COUNTERS 1
 
 #endif

@@ -7,11 +7,11 @@
 #define COSIM_MODEL_H
 
 #include <stddef.h>
+/* highest input derivative order accepted by fmi2SetRealInputDerivatives */
+#define MAX_INPUT_ORDER 3
 #include "model_spec.h"
 
 #define ALLOC(n) ((n) > 0 ? (n) : 1)
-/* highest input derivative order accepted by fmi2SetRealInputDerivatives */
-#define MAX_INPUT_ORDER 3
 
 enum { T_REAL, T_INTEGER, T_BOOLEAN };
 enum { C_PARAMETER, C_INPUT, C_OUTPUT, C_LOCAL };
@@ -37,9 +37,18 @@ typedef struct {
     /* input i over a step: r[IDX_INPUT[i]] + sum_k du[i][k] (t - t_input[i])^(k+1) / (k+1)! */
     double du[ALLOC(NU)][MAX_INPUT_ORDER];
     double t_input[ALLOC(NU)];
+    double stop_time;        /* fmi2SetupExperiment's stopTime, INFINITY if not defined */
     int outputs_valid;
     MODEL_STATE_TYPE model;
 } FmuState;
+
+/* Integer and Boolean parameters of a plant: PAR_INT(p, N) is z[Z_N], PAR_BOOL(p, wall) is b[B_wall] != 0.
+ * The plant functions of plant.h get only the Real array p, and their signatures stay as they are;
+ * the kernel always passes the r array of its FmuState, so the FmuState holding p is recovered from
+ * p's offset in it (the container_of idiom). p MUST be the r of an FmuState (never a copy of it). */
+#define FMU_STATE_OF(p) ((const FmuState *)(const void *)((const char *)(p) - offsetof(FmuState, r)))
+#define PAR_INT(p, name) (FMU_STATE_OF(p)->z[Z_##name])
+#define PAR_BOOL(p, name) (FMU_STATE_OF(p)->b[B_##name] != 0)
 
 /* A sentence for the logger; models report failures through it and return nonzero. */
 typedef struct {
@@ -48,7 +57,10 @@ typedef struct {
 
 void model_start_values(FmuState *s);          /* generated: start values of every variable */
 int model_initialize(FmuState *s, Message *err);  /* validates parameters, sets up the state */
-int model_do_step(FmuState *s, double t_end, Message *err);
+/* A model's work area (MODEL_WORK_TYPE): owned by the instance, kept across steps, never part
+ * of a saved FMU state (the kernel's record of steps for replay, its counters). */
+typedef MODEL_WORK_TYPE ModelWork;
+int model_do_step(FmuState *s, ModelWork *w, double t_end, Message *err);
 void model_outputs(FmuState *s);
 /* d/dt of Real output r[idx] at the current point; returns 0 if it can */
 int model_output_derivative(FmuState *s, int idx, double *value);

@@ -4,12 +4,12 @@
 
 void plant_mass(const double *p, const double *q, double *M) {
     (void)q;
-    mass_diagonal(M, (double[]){p[V_m1], p[V_m1], p[V_I2], p[V_lock_Y] > 0.5 ? 1.0 : p[V_m2]});
+    mass_diagonal(M, (double[]){p[V_m1], p[V_m1], p[V_I2], PAR_BOOL(p, lock_Y) ? 1.0 : p[V_m2]});
 }
 
 void plant_forces(const double *p, double t, const double *q, const double *v, const double *u, double *F) {
     (void)t; (void)q; (void)v;
-    int locked = p[V_lock_Y] > 0.5;
+    int locked = PAR_BOOL(p, lock_Y);
     F[0] = 0.0;
     F[1] = -p[V_m1] * p[V_g];
     F[2] = u[U_u1];
@@ -18,7 +18,7 @@ void plant_forces(const double *p, double t, const double *q, const double *v, c
 
 /* h = (y - Y) cos(phi) - x sin(phi), phi = theta +- alpha; a locked Y takes no contact force */
 void plant_gaps(const double *p, const double *q, const double *v, double *f, double *W, double *Wdot_v) {
-    int locked = p[V_lock_Y] > 0.5;
+    int locked = PAR_BOOL(p, lock_Y);
     double dy = q[1] - q[3], dvy = v[1] - v[3], w = v[2];
     for (int j = 0; j < 2; j++) {
         double phi = q[2] + (j == 0 ? p[V_alpha] : -p[V_alpha]), c = cos(phi), s = sin(phi);
@@ -36,12 +36,4 @@ void plant_gaps(const double *p, const double *q, const double *v, double *f, do
         for (int k = 0; k < 4; k++) W[4 + k] = 0.0;
         Wdot_v[1] = 0.0;
     }
-}
-
-int plant_check(const double *p, Message *err) {
-    if (p[V_lock_Y] != 0.0 && p[V_lock_Y] != 1.0) {
-        message_set(err, "'lock_Y' = %g must be 0 (Y moves) or 1 (Y is held)", p[V_lock_Y]);
-        return 1;
-    }
-    return 0;
 }

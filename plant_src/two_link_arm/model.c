@@ -30,16 +30,11 @@ void plant_gaps(const double *p, const double *q, const double *v, double *f, do
     W[0] = l1 * c1 + l2 * c12;
     W[1] = l2 * c12;
     Wdot_v[0] = -l1 * s1 * v[0] * v[0] - l2 * s12 * w12 * w12;
-    if (p[V_wall] > 0.5) {
-        f[1] = p[V_x_w] - l1 * c1 - l2 * c12;
-        W[2] = l1 * s1 + l2 * s12;
-        W[3] = l2 * s12;
-        Wdot_v[1] = l1 * c1 * v[0] * v[0] + l2 * c12 * w12 * w12;
-    } else {               /* no wall: a far gap without normal */
-        f[1] = 1e9;
-        W[2] = W[3] = 0.0;
-        Wdot_v[1] = 0.0;
-    }
+    /* the wall x <= x_w; without it (wall = false) the spec's switch takes the contact away */
+    f[1] = p[V_x_w] - l1 * c1 - l2 * c12;
+    W[2] = l1 * s1 + l2 * s12;
+    W[3] = l2 * s12;
+    Wdot_v[1] = l1 * c1 * v[0] * v[0] + l2 * c12 * w12 * w12;
 }
 
 void plant_outputs(double *r, const double *q, const double *v) {

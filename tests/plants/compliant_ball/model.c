@@ -15,7 +15,8 @@ int model_initialize(FmuState *s, Message *err) {
     return 1;
 }
 
-int model_do_step(FmuState *s, double t_end, Message *err) {
+int model_do_step(FmuState *s, ModelWork *w, double t_end, Message *err) {
+    (void)w;
     (void)err;
     double y[2] = {s->r[V_h], s->r[V_v]}, t = s->time, u[NU];
     while (t < t_end) {

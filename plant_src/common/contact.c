@@ -1,0 +1,346 @@
+/* Contact mechanics: what happens at the contacts, for every plant the same way.
+ *
+ * Smooth phases hold the closed contacts C bilaterally (Bourgeot & Brogliato, "Tracking
+ * control of complementarity Lagrangian systems", IJBC 2005, eqs. 20-26):
+ *   M v' = F + W_C^T lambda,   lambda = -D_C^-1 (W_C M^-1 F + Wdot_C v),   D_C = W_C M^-1 W_C^T.
+ * Drift from C is projected away (project).
+ * Impact (same paper, eqs. 2-4): over the active set A,
+ *   0 <= P  _|_  W_A v+ + e W_A v- >= 0,   v+ = v- + M^-1 W_A^T P,
+ * an LCP in the Delassus matrix D_A (the law of each contact is in contact_law.c).
+ * Persistent contact: over the candidates K, the contact LCP
+ *   0 <= lambda  _|_  D_K lambda + W_K M^-1 F + Wdot_K v >= 0
+ * decides which contacts close, stay closed or detach.
+ * Accumulation: after an impact that leaves a contact at w+ > 0 under a normal acceleration
+ * a < 0, the remaining impacts form the geometric series of flight times 2 w+ e^k / |a|, whose sum
+ * 2 w+ / (|a| (1 - e)) is the time left to the accumulation point; once the next bounce would
+ * rise less than zeno_gap the series is summed instead of simulated: the contact is held from
+ * then on and reported closed at the accumulation time. This is exact when a is constant over
+ * the tail (the bouncing ball) and O(tail^2) otherwise. */
+#include "kernel.h"
+
+int contact_on(const FmuState *s, int j) {
+    return IDX_CONTACT_SWITCH[j] < 0 || s->b[IDX_CONTACT_SWITCH[j]];
+}
+
+/* The gaps as the kernel sees them: a switched-off contact is infinitely far and has no normal. */
+static void gaps(Kernel *k, const double *q, const double *v, double *f, double *W, double *Wdv) {
+    plant_gaps(k->s->r, q, v, f, W, Wdv);
+    for (int j = 0; j < NC; j++) {
+        if (contact_on(k->s, j)) continue;
+        f[j] = INFINITY;
+        Wdv[j] = 0.0;
+        memset(&W[j * NQ], 0, NQ * sizeof(double));
+    }
+}
+
+double normal_velocity(const Eval *ev, int j, const double *v) { return dot(NQ, &ev->W[j * NQ], v); }
+
+/* Delassus matrix D = W_S M^-1 W_S^T of the contacts in `set` (Bourgeot & Brogliato eq. 3). */
+void delassus(const Eval *ev, const int *set, int n, double *D) {
+    for (int i = 0; i < n; i++)
+        for (int c = 0; c < n; c++) D[i * n + c] = dot(NQ, &ev->W[set[i] * NQ], &ev->MinvWT[set[c] * NQ]);
+}
+
+void hold(Eval *ev, const int *held) {
+    memset(ev->lambda, 0, sizeof ev->lambda);
+    memcpy(ev->a, ev->MinvF, sizeof ev->a);
+    int C[NC], nc = 0;
+    for (int j = 0; j < NC; j++) if (held[j]) C[nc++] = j;
+    if (nc == 0) return;
+    double D[NC * NC] = {0}, lam[NC] = {0};
+    delassus(ev, C, nc, D);
+    for (int i = 0; i < nc; i++) lam[i] = -(dot(NQ, &ev->W[C[i] * NQ], ev->MinvF) + ev->Wdv[C[i]]);
+    if (chol_factor(nc, D) != 0) { ev->ok = 0; return; }
+    chol_solve(nc, D, lam);
+    for (int i = 0; i < nc; i++) {
+        ev->lambda[C[i]] = lam[i];
+        for (int c = 0; c < NQ; c++) ev->a[c] += ev->MinvWT[C[i] * NQ + c] * lam[i];
+    }
+}
+
+void evaluate(Kernel *k, double t, const double *q, const double *v, const int *held, Eval *ev) {
+    const FmuState *s = k->s;
+    double u[ALLOC(NU)];
+    COUNT(k, CNT_EVALUATIONS);
+    frame_inputs_at(s, t, u);
+    plant_mass(s->r, q, ev->L);
+    ev->ok = chol_factor(NQ, ev->L) == 0;
+    plant_forces(s->r, t, q, v, u, ev->F);
+    gaps(k, q, v, ev->f, ev->W, ev->Wdv);
+    if (!ev->ok) {
+        memset(ev->lambda, 0, sizeof ev->lambda);
+        memset(ev->a, 0, sizeof ev->a);
+        return;
+    }
+    memcpy(ev->MinvF, ev->F, sizeof ev->F);
+    chol_solve(NQ, ev->L, ev->MinvF);
+    for (int j = 0; j < NC; j++) {
+        memcpy(&ev->MinvWT[j * NQ], &ev->W[j * NQ], NQ * sizeof(double));
+        chol_solve(NQ, ev->L, &ev->MinvWT[j * NQ]);
+    }
+    hold(ev, held);
+}
+
+/* Moves (q, v) onto the closed contacts: f_C(q) = 0 by Gauss-Newton in the kinetic metric, then
+ * W_C v = 0. `ev_at_q`, if given, is an evaluation at the current (q, v) (only its gaps, W and
+ * M^-1 W^T are used, which do not depend on the contacts it held). Returns 0 if the closed
+ * contacts are dependent. */
+int project(Kernel *k, double t, const Eval *ev_at_q) {
+    MechState *m = &k->s->model;
+    int C[NC], nc = 0, none[NC];
+    for (int j = 0; j < NC; j++) {
+        none[j] = 0;
+        if (m->closed[j]) C[nc++] = j;
+    }
+    if (nc == 0) return 1;
+    Eval ev;
+    const Eval *cur = ev_at_q;
+    for (int pass = 0; pass < 4; pass++) {
+        /* passes 0..2 correct positions, pass 3 velocities */
+        if (!cur) {
+            evaluate(k, t, m->q, m->v, none, &ev);
+            if (!ev.ok) return 0;
+            cur = &ev;
+        }
+        double D[NC * NC] = {0}, r[NC] = {0}, worst = 0.0;
+        delassus(cur, C, nc, D);
+        for (int i = 0; i < nc; i++) {
+            r[i] = pass < 3 ? cur->f[C[i]] : dot(NQ, &cur->W[C[i] * NQ], m->v);
+            worst = fmax(worst, fabs(r[i]));
+        }
+        /* on the constraints already: the velocity pass needs W at the same q, which cur holds */
+        if (pass < 3 && worst == 0.0) { pass = 2; continue; }
+        if (chol_factor(nc, D) != 0) return 0;
+        chol_solve(nc, D, r);
+        double *x = pass < 3 ? m->q : m->v;
+        for (int i = 0; i < nc; i++)
+            for (int c = 0; c < NQ; c++) x[c] -= cur->MinvWT[C[i] * NQ + c] * r[i];
+        cur = NULL;
+    }
+    return 1;
+}
+
+/* The contacts the contact LCP decides on: the held ones and those touching with zero normal
+ * velocity. Returns their number. */
+int contact_candidates(const FmuState *s, const Eval *ev, int *K) {
+    int nk = 0;
+    for (int j = 0; j < NC; j++) {
+        double w = normal_velocity(ev, j, s->model.v);
+        if (s->model.closed[j] || (ev->f[j] <= gap_tol(s) && fabs(w) <= vel_tol(s))) K[nk++] = j;
+    }
+    return nk;
+}
+
+/* The contact LCP over K, 0 <= lambda _|_ D_K lambda + W_K M^-1 F + Wdot_K v >= 0 (W, M^-1 F and
+ * M^-1 W^T of ev do not depend on which contacts ev held); acc (may be NULL) gets the normal
+ * accelerations D_K lambda + b, *scale the size of lambda they are judged against: the largest
+ * force that would hold a contact alone against the free motion. */
+int contact_lcp(const Eval *ev, const int *K, int nk, double *lam, double *acc, double *scale) {
+    double D[NC * NC] = {0}, b[NC] = {0}, w[NC];
+    delassus(ev, K, nk, D);
+    *scale = 0.0;
+    for (int i = 0; i < nk; i++) {
+        b[i] = dot(NQ, &ev->W[K[i] * NQ], ev->MinvF) + ev->Wdv[K[i]];
+        *scale = fmax(*scale, fabs(b[i]) / D[i * nk + i]);
+    }
+    if (lcp_lemke(nk, D, b, lam, w) != 0) return 0;
+    if (acc) memcpy(acc, w, nk * sizeof(double));
+    return 1;
+}
+
+/* Mechanics at the current state, given (ev, from the caller at the same state) or evaluated. */
+static const Eval *at_state(Kernel *k, double t, Eval *ev, const Eval *given, Message *err) {
+    if (given) return given;
+    int none[NC];
+    memset(none, 0, sizeof none);
+    evaluate(k, t, k->s->model.q, k->s->model.v, none, ev);
+    if (!ev->ok) message_set(err, "the mass matrix is not positive definite at t = %.17g s", t);
+    return ev->ok ? ev : NULL;
+}
+
+/* The contact LCP decides which contacts are closed: those it gives a force above
+ * FORCE_CLOSED_REL x its scale. A contact with neither force nor acceleration (a ball at rest on
+ * a table whose push starts from exactly zero) is decided at the next order in time: by the same
+ * LCP a moment later, the state moved along its current motion and the inputs along their
+ * polynomials. `given` is an evaluation at the current state or NULL. Returns 0 on failure. */
+int decide_contacts(Kernel *k, double t, const Eval *given, Message *err) {
+    FmuState *s = k->s;
+    MechState *m = &s->model;
+    Eval own;
+    const Eval *ev = at_state(k, t, &own, given, err);
+    if (!ev) return 0;
+    int K[NC], nk = contact_candidates(s, ev, K);
+    if (nk == 0) return 1;
+    double lam[NC], acc[NC], scale;
+    if (!contact_lcp(ev, K, nk, lam, acc, &scale)) {
+        message_set(err, "the contact LCP has no solution at t = %.17g s (dependent contacts?)", t);
+        return 0;
+    }
+    int close[NC], undecided = 0;
+    for (int i = 0; i < nk; i++) {
+        double tol = FORCE_CLOSED_REL * scale, Dii = normal_velocity(ev, K[i], &ev->MinvWT[K[i] * NQ]);
+        close[i] = lam[i] > tol;
+        undecided |= !close[i] && acc[i] <= tol * Dii;
+    }
+    if (undecided) {
+        double dt = T_NEXT_ORDER * (1.0 + fabs(t)), q[NQ], v[NQ], lam2[NC], acc2[NC], scale2;
+        for (int c = 0; c < NQ; c++) {
+            q[c] = m->q[c] + dt * m->v[c];
+            v[c] = m->v[c] + dt * ev->a[c];
+        }
+        int none[NC];
+        memset(none, 0, sizeof none);
+        Eval later;
+        evaluate(k, t + dt, q, v, none, &later);
+        if (later.ok && contact_lcp(&later, K, nk, lam2, acc2, &scale2))
+            for (int i = 0; i < nk; i++) {
+                double tol = FORCE_CLOSED_REL * scale, Dii = normal_velocity(ev, K[i], &ev->MinvWT[K[i] * NQ]);
+                if (!close[i] && acc[i] <= tol * Dii) close[i] = lam2[i] > FORCE_CLOSED_REL * scale2;
+            }
+    }
+    for (int i = 0; i < nk; i++) {
+        int j = K[i], was = m->closed[j];
+        m->closed[j] = close[i];
+        if (was && !m->closed[j]) {
+            m->t_close[j] = INFINITY;
+            record_event(s, EV_DETACHED, j, t);
+        } else if (!was && m->closed[j]) {
+            record_event(s, EV_CLOSED, j, t);
+        }
+    }
+    if (!project(k, t, ev)) { message_set(err, "the closed contacts are dependent at t = %.17g s", t); return 0; }
+    return 1;
+}
+
+/* Solves the impact LCP over `act` from velocity vm; eff_e is the restitution used per contact. */
+static int impact_lcp(const Eval *ev, const int *act, int na, const double *eff_e, const double *vm,
+                      double *P, double *vp) {
+    double D[NC * NC] = {0}, b[NC] = {0}, w[NC];
+    delassus(ev, act, na, D);
+    for (int i = 0; i < na; i++) b[i] = (1.0 + eff_e[i]) * dot(NQ, &ev->W[act[i] * NQ], vm);
+    if (lcp_lemke(na, D, b, P, w) != 0) return 0;
+    memcpy(vp, vm, NQ * sizeof(double));
+    for (int i = 0; i < na; i++)
+        for (int c = 0; c < NQ; c++) vp[c] += ev->MinvWT[act[i] * NQ + c] * P[i];
+    return 1;
+}
+
+/* Impacts due now: open contacts touching with approaching velocity; ev is the evaluation at the
+ * current state. Returns 0 on failure. */
+static int impact(Kernel *k, double t, Eval *ev, Message *err) {
+    FmuState *s = k->s;
+    MechState *m = &s->model;
+    int act[NC], na = 0, approaching = 0, struck[NC];
+    double e[NC], w[NC];
+    for (int j = 0; j < NC; j++) {
+        w[j] = normal_velocity(ev, j, m->v);
+        if (m->closed[j] || ev->f[j] <= gap_tol(s)) {
+            e[na] = law_restitution(s, j);
+            act[na++] = j;
+        }
+        /* the impact is on the open contacts that approach; closed ones only carry its reaction */
+        struck[j] = !m->closed[j] && ev->f[j] <= gap_tol(s) && w[j] < -vel_tol(s);
+        approaching |= struck[j];
+    }
+    if (!approaching) return decide_contacts(k, t, ev, err);
+    double P[NC], vp[NQ];
+    if (!impact_lcp(ev, act, na, e, m->v, P, vp)) {
+        message_set(err, "the impact LCP has no solution at t = %.17g s", t);
+        return 0;
+    }
+    /* contacts whose remaining bounces are below resolution: sum the series, hold the contact */
+    int zeno = 0;
+    double tail[NC];
+    for (int i = 0; i < NC; i++) tail[i] = -1.0;
+    Eval evp;
+    evaluate(k, t, m->q, vp, m->closed, &evp);
+    for (int i = 0; i < na; i++) {
+        int j = act[i];
+        double wp = normal_velocity(ev, j, vp);
+        double acc = dot(NQ, &ev->W[j * NQ], evp.a) + evp.Wdv[j];
+        if (m->closed[j] || P[i] <= 0.0 || wp <= vel_tol(s) || e[i] >= 1.0 || !(acc < 0.0)) continue;
+        tail[i] = law_accumulation_tail(s, wp, acc, e[i]);
+        if (tail[i] >= 0.0) {
+            e[i] = 0.0;
+            zeno = 1;
+        }
+    }
+    memcpy(m->v_pre, m->v, sizeof m->v_pre);
+    if (zeno && !impact_lcp(ev, act, na, e, m->v, P, vp)) {
+        message_set(err, "the impact LCP has no solution at t = %.17g s", t);
+        return 0;
+    }
+    memcpy(m->v, vp, sizeof m->v);
+    for (int j = 0; j < NC; j++) m->impulse[j] = 0.0;
+    for (int i = 0; i < na; i++) {
+        m->impulse[act[i]] = P[i];
+        if (tail[i] >= 0.0) {
+            m->closed[act[i]] = 1;
+            m->t_close[act[i]] = t + tail[i];
+        }
+    }
+    m->impacts++;
+    for (int j = 0; j < NC; j++)
+        if (struck[j]) record_event(s, EV_IMPACT, j, t);
+    /* a closed contact that the impact set leaving detaches at once (the contact LCP, at the
+     * level of accelerations, would hold it and the projection would take its velocity away),
+     * unless its flight from the post-impact state, the other contacts as they are, would rise
+     * less than zeno_gap: below resolution, as for an accumulation */
+    for (int i = 0; i < na; i++) {
+        int j = act[i];
+        double wp = normal_velocity(ev, j, m->v);
+        if (!m->closed[j] || tail[i] >= 0.0 || wp <= vel_tol(s)) continue;
+        int held[NC];
+        memcpy(held, m->closed, sizeof held);
+        held[j] = 0;
+        Eval flight;
+        evaluate(k, t, m->q, m->v, held, &flight);
+        double acc = dot(NQ, &ev->W[j * NQ], flight.a) + flight.Wdv[j];
+        if (!flight.ok || acc >= 0.0 || law_accumulation_tail(s, wp, acc, 0.0) < 0.0) {
+            m->closed[j] = 0;
+            m->t_close[j] = INFINITY;
+            record_event(s, EV_DETACHED, j, t);
+        }
+    }
+    return decide_contacts(k, t, NULL, err);
+}
+
+/* Whether an open contact approaching at w < -vel_tol with a gap within gap_tol is struck at t:
+ * only if its gap is zero to rounding (of q, or of t: a root located on another step's dense
+ * output lands within ~2e-15 (1 + |t|) s). At a slow approach gap_tol / |w| is a long flight. */
+static int due_now(const Eval *ev, int j, const double *q, double t, double w) {
+    double moved = 0.0;  /* what one rounding of q moves the gap by */
+    for (int c = 0; c < NQ; c++) moved += fabs(ev->W[j * NQ + c] * q[c]);
+    return ev->f[j] <= 4.0 * DBL_EPSILON * moved - w * 1e-14 * (1.0 + fabs(t));
+}
+
+/* Settles the state at time t: due impacts, closed contacts that pull, touching contacts that
+ * press, and accumulation points reached. `located` is the open contact whose gap the step found
+ * crossing zero at t (-1 if none): it is struck whatever rounding left of its gap. */
+int settle(Kernel *k, double t, int located, Message *err) {
+    FmuState *s = k->s;
+    MechState *m = &s->model;
+    for (int j = 0; j < NC; j++) {
+        if (m->t_close[j] <= t + T_ROUND * (1.0 + fabs(t))) {
+            m->t_close[j] = INFINITY;
+            record_event(s, EV_CLOSED, j, t);
+        }
+    }
+    Eval ev;
+    evaluate(k, t, m->q, m->v, m->closed, &ev);
+    if (!ev.ok) { message_set(err, "the mass matrix or the Delassus matrix of the closed contacts is singular at t = %.17g s", t); return 0; }
+    int need_impact = 0, need_lcp = 0;
+    for (int j = 0; j < NC; j++) {
+        double w = normal_velocity(&ev, j, m->v);
+        if (m->closed[j]) {
+            need_lcp |= ev.lambda[j] <= 0.0;  /* -0.0 too: Brent can land exactly on the root */
+        } else if (ev.f[j] <= gap_tol(s)) {
+            need_impact |= w < -vel_tol(s) && (j == located || due_now(&ev, j, m->q, t, w));
+            /* touching at rest and pressed, or neither pressed nor leaving (decided at the next order) */
+            need_lcp |= fabs(w) <= vel_tol(s) && dot(NQ, &ev.W[j * NQ], ev.a) + ev.Wdv[j] <= 0.0;
+        }
+    }
+    if (need_impact) return impact(k, t, &ev, err);
+    if (need_lcp) return decide_contacts(k, t, &ev, err);
+    return 1;
+}

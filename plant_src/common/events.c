@@ -1,0 +1,185 @@
+/* Event location on the dense output of an accepted step.
+ *
+ * Event functions: the gap f_j of an open contact (a crossing is an impact) and the multiplier
+ * lambda_j of a closed one (a crossing is a detachment, decided by the contact LCP). They are
+ * sampled at SAMPLES points of the step, all contacts at once; between two samples where a gap
+ * stays positive but its normal velocity turns from approaching to leaving, its minimum is found
+ * by bisection and tested as well (a grazing contact the samples straddle). A sign change is
+ * bracketed and its root found by Brent's method (Brent, "Algorithms for Minimization without
+ * Derivatives", Prentice-Hall 1973, ch. 4) to about 1e-15 s.
+ *
+ * An open contact that starts the step touching (just struck or detached) is watched through
+ * the divided difference (f(t) - f(t0)) / (t - t0), which starts at its normal velocity, so that
+ * the zero it starts on is not taken for a crossing. One approaching with a gap still positive
+ * is watched by its gap: its root lies inside the step. */
+#include "kernel.h"
+
+typedef struct {
+    int multiplier;  /* 0: the gap of an open contact, 1: the multiplier of a closed one */
+    int j;
+    int divided;
+    double v0, f0;
+} Monitor;
+
+/* The event function of mo at t, and in *raw the gap or multiplier itself. */
+static double monitor_value(Kernel *k, const Step *st, const Monitor *mo, double t, double *raw) {
+    double y[NY];
+    dense(st, t, y);
+    if (!mo->multiplier) {
+        double f[NC], W[NC * NQ], Wdv[NC];
+        COUNT(k, CNT_GAP_EVALUATIONS);
+        plant_gaps(k->s->r, y, y + NQ, f, W, Wdv);
+        *raw = f[mo->j];
+        if (!mo->divided) return f[mo->j];
+        return t > st->t0 ? (f[mo->j] - mo->f0) / (t - st->t0) : mo->v0;
+    }
+    Eval ev;
+    evaluate(k, t, y, y + NQ, k->s->model.closed, &ev);
+    *raw = ev.lambda[mo->j];
+    return ev.lambda[mo->j];
+}
+
+/* Brent's zeroin on [a, b] with g(a) >= 0 > g(b); returns the root to about 1e-15 s. */
+static double locate(Kernel *k, const Step *st, const Monitor *mo, double a, double fa, double b, double fb) {
+    double c = a, fc = fa, d = b - a, e = d, raw;
+    for (int it = 0; it < 200; it++) {
+        if ((fb > 0) == (fc > 0)) { c = a; fc = fa; d = e = b - a; }
+        if (fabs(fc) < fabs(fb)) { a = b; b = c; c = a; fa = fb; fb = fc; fc = fa; }
+        double tol = 2.0 * 2.2e-16 * fabs(b) + 1e-16, m = 0.5 * (c - b);
+        if (fabs(m) <= tol || fb == 0.0) break;
+        if (fabs(e) >= tol && fabs(fa) > fabs(fb)) {
+            double p, q, r, s0 = fb / fa;
+            if (a == c) { p = 2.0 * m * s0; q = 1.0 - s0; }
+            else {
+                q = fa / fc; r = fb / fc;
+                p = s0 * (2.0 * m * q * (q - r) - (b - a) * (r - 1.0));
+                q = (q - 1.0) * (r - 1.0) * (s0 - 1.0);
+            }
+            if (p > 0) q = -q; else p = -p;
+            if (2.0 * p < fmin(3.0 * m * q - fabs(tol * q), fabs(e * q))) { e = d; d = p / q; }
+            else { d = m; e = m; }
+        } else { d = m; e = m; }
+        a = b; fa = fb;
+        b += fabs(d) > tol ? d : (m > 0 ? tol : -tol);
+        fb = monitor_value(k, st, mo, b, &raw);
+    }
+    /* the best estimate for a gap (taking the far side would bias every impact outward and
+     * lengthen every flight); a multiplier must have crossed for the contact LCP to open it */
+    return (!mo->multiplier || fb <= 0.0) ? b : c;
+}
+
+/* Normal velocity W_j(q) v of contact j on the dense output: where it changes sign from
+ * approaching to leaving, the gap has a minimum that the samples may straddle. */
+static double gap_rate(Kernel *k, const Step *st, int j, double t) {
+    double y[NY], f[NC], W[NC * NQ], Wdv[NC];
+    dense(st, t, y);
+    COUNT(k, CNT_GAP_EVALUATIONS);
+    plant_gaps(k->s->r, y, y + NQ, f, W, Wdv);
+    return dot(NQ, &W[j * NQ], y + NQ);
+}
+
+/* The zero of an event function in (ta, tk] where it goes from ga >= 0 to gk < 0. */
+static double bracket_zero(Kernel *k, const Step *st, const Monitor *mo, double ta, double ga, double tk, double gk) {
+    double raw;
+    if (ga == 0.0) {
+        /* starts on its zero (a contact just released with zero velocity): find where it is
+         * positive first, or the event is at ta */
+        for (int i = 1; i <= 60; i++) {
+            double tp = ta + (tk - ta) * ldexp(1.0, -i);
+            double gp = monitor_value(k, st, mo, tp, &raw);
+            if (gp > 0.0) return locate(k, st, mo, tp, gp, tk, gk);
+            if (tp == ta) break;
+        }
+        return ta;
+    }
+    return ga > 0.0 ? locate(k, st, mo, ta, ga, tk, gk) : ta;
+}
+
+/* The monitors of one step, one per contact that exists, and where each one stands. */
+typedef struct {
+    Monitor mo;
+    double threshold;    /* the raw value must fall below it for a sign change to count */
+    double ta, ga, wa;   /* the last sample: time, event function, normal velocity */
+    int live;
+} Watch;
+
+double find_event(Kernel *k, const Step *st, const Eval *ev0, int *gap_j) {
+    const FmuState *s = k->s;
+    const MechState *m = &s->model;
+    double t_first = INFINITY;
+    *gap_j = -1;
+    Watch wt[NC];
+    int any_closed = 0;
+    for (int j = 0; j < NC; j++) {
+        Watch *x = &wt[j];
+        x->live = contact_on(s, j);
+        x->mo = (Monitor){m->closed[j], j, 0, 0.0, ev0->f[j]};
+        x->wa = 0.0;
+        if (!x->mo.multiplier) {
+            x->mo.v0 = normal_velocity(ev0, j, st->y0 + NQ);
+            x->mo.divided = ev0->f[j] <= gap_tol(s) && !(ev0->f[j] > 0.0 && x->mo.v0 < -vel_tol(s));
+            x->wa = x->mo.v0;
+            x->threshold = -GAP_MONITOR_REL * gap_tol(s);
+            x->ga = x->mo.divided ? x->mo.v0 : ev0->f[j];
+        } else {
+            /* against the larger of its force and the force that would hold it alone */
+            double Djj = normal_velocity(ev0, j, &ev0->MinvWT[j * NQ]);
+            double bj = normal_velocity(ev0, j, ev0->MinvF) + ev0->Wdv[j];
+            x->threshold = -FORCE_MONITOR_REL * fmax(fabs(ev0->lambda[j]), fabs(bj) / Djj);
+            x->ga = ev0->lambda[j];
+            any_closed |= x->live;
+        }
+        x->ta = st->t0;
+    }
+    /* all contacts sample the same instants: one evaluation per sample serves them all, and the
+     * earliest root is in the first interval where any of them changes sign */
+    for (int n = 1; n <= SAMPLES && t_first == INFINITY; n++) {
+        double tk = n == SAMPLES ? st->t0 + st->h : st->t0 + st->h * n / SAMPLES, y[NY];
+        Eval ev;
+        dense(st, tk, y);
+        if (any_closed) {
+            evaluate(k, tk, y, y + NQ, m->closed, &ev);
+        } else {
+            COUNT(k, CNT_GAP_EVALUATIONS);
+            plant_gaps(s->r, y, y + NQ, ev.f, ev.W, ev.Wdv);
+        }
+        for (int j = 0; j < NC; j++) {
+            Watch *x = &wt[j];
+            if (!x->live) continue;
+            double raw, gk;
+            if (x->mo.multiplier) {
+                raw = gk = ev.lambda[j];
+            } else {
+                raw = ev.f[j];
+                gk = x->mo.divided ? (tk > st->t0 ? (ev.f[j] - x->mo.f0) / (tk - st->t0) : x->mo.v0) : ev.f[j];
+            }
+            if (gk < 0.0 && raw < x->threshold) {
+                double tz = bracket_zero(k, st, &x->mo, x->ta, x->ga, tk, gk);
+                if (tz < t_first) { t_first = tz; *gap_j = !x->mo.multiplier && !x->mo.divided ? j : -1; }
+                x->live = 0;
+                continue;
+            }
+            if (!x->mo.multiplier) {
+                double wk = dot(NQ, &ev.W[j * NQ], y + NQ);
+                if (x->wa < 0.0 && wk > 0.0 && x->ga >= 0.0) {
+                    double lo = x->ta, hi = tk;
+                    for (int it = 0; it < 60 && hi - lo > 1e-15 * (1.0 + fabs(hi)); it++) {
+                        double mid = 0.5 * (lo + hi);
+                        if (gap_rate(k, st, j, mid) < 0.0) lo = mid; else hi = mid;
+                    }
+                    double gmin = monitor_value(k, st, &x->mo, hi, &raw);
+                    if (gmin < 0.0 && raw < x->threshold) {
+                        double tz = bracket_zero(k, st, &x->mo, x->ta, x->ga, hi, gmin);
+                        if (tz < t_first) { t_first = tz; *gap_j = x->mo.divided ? -1 : j; }
+                        x->live = 0;
+                        continue;
+                    }
+                }
+                x->wa = wk;
+            }
+            x->ta = tk;
+            x->ga = gk;
+        }
+    }
+    return t_first;
+}

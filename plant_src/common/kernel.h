@@ -1,0 +1,150 @@
+/* The nonsmooth kernel's internal interface: what its parts (integrator.c, events.c,
+ * contact.c, contact_law.c, mech_model.c) share. Nothing here is visible outside the FMU's
+ * binary: every function is hidden in the source itself, so that a rebuild by another tool
+ * (fmpy compile) is as safe as ours.
+ *
+ *   integrator.c   Dormand-Prince 5(4) with dense output, and the record of steps for replay
+ *   events.c       event functions on the dense output: sampling, bracketing, Brent's method
+ *   contact.c      contact mechanics: evaluation, Delassus matrix, projection, the contact LCP,
+ *                  the impact LCP, the accumulation tail, the decisions at an event instant
+ *   contact_law.c  the impact law of a contact (Newton/Moreau's, rigid): the seam for other laws
+ *   mech_model.c   the model functions the FMI frames call (model.h): doStep, outputs, events */
+#ifndef COSIM_KERNEL_H
+#define COSIM_KERNEL_H
+
+#include <float.h>
+#include <math.h>
+#include <string.h>
+#include "plant.h"
+#include "linalg.h"
+
+#if defined(__GNUC__) || defined(__clang__)
+#define KERNEL_INTERNAL __attribute__((visibility("hidden")))
+#else
+#define KERNEL_INTERNAL
+#endif
+
+/* ---------------------------------------------------------------- tolerances, in one table
+ *
+ * Lengths are measured against gap_tol, a parameter in the unit of the gaps; forces against the
+ * contact's own scale (the force that would hold it against the free motion); times, which are
+ * in seconds everywhere, against 1 + |t|. No threshold is an absolute number of metres, radians
+ * or newtons, so a plant written in millimetres behaves as one written in metres once its length
+ * parameters (gap_tol, zeno_gap and the geometry) are given in millimetres.
+ *
+ *   parameter   rtol, atol    the integrator's error per step (atol in the unit of each state)
+ *   parameter   gap_tol       a contact with a gap below it touches
+ *   parameter   zeno_gap      an accumulation is summed once the next bounce rises less than it
+ *   VEL_TIME                  a normal velocity below gap_tol / VEL_TIME is zero: a contact that
+ *                             slow needs more than VEL_TIME to cross its touching band
+ *   GAP_MONITOR_REL           a gap must fall below -GAP_MONITOR_REL gap_tol to be a crossing
+ *   FORCE_CLOSED_REL          a contact LCP force above FORCE_CLOSED_REL x its scale closes it
+ *   FORCE_MONITOR_REL         a multiplier must fall below -FORCE_MONITOR_REL x its scale
+ *   T_ROUND                   two times within T_ROUND (1 + |t|) are one instant
+ *   T_NEXT_ORDER              a contact with neither force nor acceleration is decided by the
+ *                             contact LCP T_NEXT_ORDER (1 + |t|) later (the ratio of force to
+ *                             scale it looks at does not depend on that interval to first order)
+ *   H_MIN_REL                 the smallest step, H_MIN_REL (1 + |t|)
+ *   linalg.c                  the pivot tests of Cholesky and Lemke, and the LCP residual check
+ *   fmi2_frame.c              a communication point within 1e-12 (1 + |t|) of the FMU's time */
+#define VEL_TIME 1e-2
+#define GAP_MONITOR_REL 1e-3
+#define FORCE_CLOSED_REL 1e-12
+#define FORCE_MONITOR_REL 1e-10
+#define T_ROUND 1e-15
+#define T_NEXT_ORDER 1e-7
+#define H_MIN_REL 1e-14
+#define LOOKAHEAD 1e4      /* without a stop time, steps reach this many communication steps ahead */
+#define SAMPLES 4          /* points per step at which the event functions are sampled */
+#define MAX_LOOP 50        /* events at one instant before the kernel gives up */
+
+/* The kernel at work: the instance's state and its work area (NULL where nothing is counted or
+ * replayed, as for outputs). */
+typedef struct {
+    FmuState *s;
+    KernelWork *w;
+} Kernel;
+
+#ifdef COSIM_COUNTERS
+#define COUNT(k, c) do { if ((k)->w) (k)->w->count[c]++; } while (0)
+#else
+#define COUNT(k, c) do { (void)(k); } while (0)
+#endif
+
+#define PAR(s, name) ((s)->r[name])
+static inline double gap_tol(const FmuState *s) { return PAR(s, R_GAP_TOL); }
+static inline double vel_tol(const FmuState *s) { return PAR(s, R_GAP_TOL) / VEL_TIME; }
+
+static inline double dot(int n, const double *a, const double *b) {
+    double x = 0.0;
+    for (int i = 0; i < n; i++) x += a[i] * b[i];
+    return x;
+}
+
+/* ---------------------------------------------------------------- contact mechanics */
+
+/* The mechanics at one (t, q, v): M = L L^T, F, the gaps, their Jacobian W and (dW/dt) v, and
+ * with the contacts `held` bilateral their multipliers lambda and the acceleration a. */
+typedef struct {
+    int ok;                  /* 0 if M or D_C is singular */
+    double L[NQ * NQ];       /* Cholesky factor of M */
+    double F[NQ];
+    double f[NC], W[NC * NQ], Wdv[NC];
+    double MinvF[NQ];
+    double MinvWT[NC * NQ];  /* row j holds M^-1 W_j^T */
+    double lambda[NC];
+    double a[NQ];
+} Eval;
+
+/* whether contact j exists (a spec's switch may turn it off) */
+KERNEL_INTERNAL int contact_on(const FmuState *s, int j);
+KERNEL_INTERNAL void evaluate(Kernel *k, double t, const double *q, const double *v, const int *held, Eval *ev);
+/* the multipliers and acceleration of ev for another set of held contacts (no new evaluation) */
+KERNEL_INTERNAL void hold(Eval *ev, const int *held);
+KERNEL_INTERNAL void delassus(const Eval *ev, const int *set, int n, double *D);
+KERNEL_INTERNAL double normal_velocity(const Eval *ev, int j, const double *v);
+KERNEL_INTERNAL int project(Kernel *k, double t, const Eval *ev_at_q);
+KERNEL_INTERNAL int settle(Kernel *k, double t, int located, Message *err);
+KERNEL_INTERNAL int decide_contacts(Kernel *k, double t, const Eval *given, Message *err);
+KERNEL_INTERNAL int contact_candidates(const FmuState *s, const Eval *ev, int *K);
+KERNEL_INTERNAL int contact_lcp(const Eval *ev, const int *K, int nk, double *lam, double *acc, double *scale);
+
+/* ---------------------------------------------------------------- the impact law (contact_law.c) */
+
+/* The right-hand side of the impact LCP for contact j approaching at w_minus: Newton's law
+ * W v+ >= -e W v- is W v+ + b >= 0 with b = e w_minus. */
+KERNEL_INTERNAL double law_restitution(const FmuState *s, int j);
+/* Time left to the accumulation point after an impact that leaves contact j at w_plus > 0 under
+ * the normal acceleration acc < 0 with restitution e, or -1 while the next bounce still rises
+ * at least zeno_gap (the series is then simulated, not summed). */
+KERNEL_INTERNAL double law_accumulation_tail(const FmuState *s, double w_plus, double acc, double e);
+
+/* ---------------------------------------------------------------- integrator.c */
+
+KERNEL_INTERNAL void dense(const Step *st, double t, double *y);
+/* one trial step from (t, y) with k0 = y'(t); returns the scaled error norm (<= 1 accepts), or -1
+ * if the mechanics failed; on return *last holds the evaluation at the step's end */
+KERNEL_INTERNAL double dopri_trial(Kernel *k, double t, double h, const double *y, const double *k0, Step *st, Eval *last);
+/* y' = (v, a) at (t, y) with the closed contacts held; returns 0 if the mechanics failed */
+KERNEL_INTERNAL int rhs(Kernel *k, double t, const double *y, double *dy, Eval *ev);
+
+/* the record of trial steps for replay (the work area may be NULL: nothing recorded) */
+KERNEL_INTERNAL int inputs_same(const InputFunctions *a, const InputFunctions *b);
+KERNEL_INTERNAL void inputs_now(const FmuState *s, InputFunctions *in);
+KERNEL_INTERNAL unsigned long long parameter_hash(const FmuState *s);
+KERNEL_INTERNAL const ReplaySlot *replay_find(const KernelWork *w, double t, double h, const double *y,
+                                              const int *closed, const InputFunctions *in);
+KERNEL_INTERNAL void replay_store(KernelWork *w, double t, double h, const double *y, const int *closed,
+                                  const InputFunctions *in, double err, const Step *st, double event, int gap);
+
+/* ---------------------------------------------------------------- events.c */
+
+/* earliest event inside an accepted step (ev0 evaluated at its start with the closed contacts
+ * held), or a time > its end if none; *gap_j is the open contact whose raw gap gave it, else -1 */
+KERNEL_INTERNAL double find_event(Kernel *k, const Step *st, const Eval *ev0, int *gap_j);
+
+/* ---------------------------------------------------------------- mech_model.c */
+
+KERNEL_INTERNAL void record_event(FmuState *s, int kind, int j, double t);
+
+#endif

@@ -1,0 +1,359 @@
+/* The model functions that the FMI frames call (model.h), for every mechanical plant: doStep
+ * over the integrator, event location and contact mechanics of the other kernel files;
+ * initialization; the outputs, and the events of a step as cosim/contract.py declares them.
+ *
+ * The cost follows the physics, not the host's grid:
+ *   - while the inputs stay the functions they were (a host that sets the same values again),
+ *     an integrator step may reach past the communication point; the point is then served from
+ *     its dense output, and the next doStep goes on from the same step;
+ *   - a trial step from a state, inputs and parameters already stepped from (a master's rollback)
+ *     is replayed from the instance's record instead of computed (integrator.c).
+ * Both give bit for bit what computing would give: the state at a point never depends on whether
+ * it was served or replayed. */
+#include "kernel.h"
+
+/* Reports an event of `kind` on contact j at t (cosim/contract.py says how): counted, and kept in
+ * the contact masks of the step's start, of its first event instant after the start, and of its
+ * last event instant. */
+void record_event(FmuState *s, int kind, int j, double t) {
+    MechState *m = &s->model;
+    unsigned bit = 1u << j;
+    if (m->step_events == 0 || t != m->t_event) memset(m->last_contacts, 0, sizeof m->last_contacts);
+    m->t_event = t;
+    m->last_contacts[kind - 1] |= bit;
+    m->step_events++;
+    /* events at the step's start happened at a communication point: the master need not find them */
+    if (t == m->t_step_start) {
+        m->start_contacts[kind - 1] |= bit;
+    } else if (!m->step_has_inner || t == m->t_step_event) {
+        m->step_has_inner = 1;
+        m->t_step_event = t;
+        m->first_contacts[kind - 1] |= bit;
+    }
+}
+
+/* Appends the inputs at t to a failure message: a diverged controller (huge inputs) fails in the
+ * same places as tight tolerances or stiff mechanics, and only the inputs tell them apart. */
+static void append_inputs(const FmuState *s, double t, Message *err) {
+#if NU > 0
+    double u[NU];
+    frame_inputs_at(s, t, u);
+    message_append(err, "; inputs there:");
+    for (int i = 0; i < NU; i++)
+        for (int k = 0; k < NVARS; k++)
+            if (MODEL_VARS[k].type == T_REAL && MODEL_VARS[k].causality == C_INPUT && MODEL_VARS[k].index == IDX_INPUT[i])
+                message_append(err, "%s %s = %.3g", i ? "," : "", MODEL_VARS[k].name, u[i]);
+#else
+    (void)s; (void)t; (void)err;
+#endif
+}
+
+static int check_loop(FmuState *s, double t, Message *err) {
+    MechState *m = &s->model;
+    if (t == m->t_loop) {
+        if (++m->n_loop > MAX_LOOP) {
+            message_set(err, "%d events at t = %.17g s without progress in time (chattering between contact modes)", MAX_LOOP, t);
+            append_inputs(s, t, err);
+            return 0;
+        }
+    } else {
+        m->t_loop = t;
+        m->n_loop = 0;
+    }
+    return 1;
+}
+
+static void clear_step_events(MechState *m, double t) {
+    m->step_events = 0;
+    m->step_has_inner = 0;
+    m->t_step_start = t;
+    memset(m->start_contacts, 0, sizeof m->start_contacts);
+    memset(m->first_contacts, 0, sizeof m->first_contacts);
+    memset(m->last_contacts, 0, sizeof m->last_contacts);
+}
+
+/* The state arrives at y at time t (the end of a step, an event on it, or a served point). */
+static int arrive(Kernel *k, const double *y, double t, Message *err) {
+    MechState *m = &k->s->model;
+    memcpy(m->q, y, sizeof m->q);
+    memcpy(m->v, y + NQ, sizeof m->v);
+    k->s->time = t;
+    if (!project(k, t, NULL)) { message_set(err, "the closed contacts became dependent at t = %.17g s", t); return 0; }
+    return 1;
+}
+
+/* Settles the state at a communication point served from the pending step; if anything happened
+ * there (it can only if the contact LCP decides differently from the multipliers' signs), the
+ * integrator starts again from it. */
+static int settle_served(Kernel *k, double t, Message *err) {
+    MechState *m = &k->s->model;
+    int closed[NC], events = m->step_events;
+    double v[NQ];
+    memcpy(closed, m->closed, sizeof closed);
+    memcpy(v, m->v, sizeof v);
+    if (!settle(k, t, -1, err)) return 0;
+    if (m->step_events != events || memcmp(closed, m->closed, sizeof closed) || memcmp(v, m->v, sizeof v))
+        m->has_pending = 0;
+    return 1;
+}
+
+/* The evaluation at the start of the next trial, kept while it is still that point (a rejected
+ * trial starts again from it; an accepted one ends where the next starts, first same as last). */
+typedef struct {
+    int valid;
+    double t, y[NY];
+    int closed[NC];
+    Eval ev;
+} Start;
+
+static int start_is(const Start *p, const MechState *m, double t, const double *y) {
+    return p->valid && p->t == t && !memcmp(p->y, y, sizeof p->y) && !memcmp(p->closed, m->closed, sizeof p->closed);
+}
+
+int model_do_step(FmuState *s, ModelWork *w, double t_end, Message *err) {
+    Kernel k = {s, w};
+    MechState *m = &s->model;
+    double t = s->time, y[NY];
+    InputFunctions inputs;
+    inputs_now(s, &inputs);
+    unsigned long long params = parameter_hash(s);
+    w->params = params;
+    /* a host that sets its inputs to what they were lets steps reach past its points */
+    m->lookahead = NU == 0 || inputs_same(&inputs, &m->last_inputs);
+    m->last_inputs = inputs;
+    if (m->has_pending && (!inputs_same(&inputs, &m->pending_inputs) || params != m->pending_params)) m->has_pending = 0;
+    clear_step_events(m, t);
+    if (!m->has_pending && !settle(&k, t, -1, err)) return 0;
+    Start start = {0};
+    while (t < t_end) {
+        if (m->has_pending) {
+            const Step *st = &m->pending;
+            double te = m->pending_event;
+            if (te <= st->t0 + st->h && te <= t_end) {            /* an event on it */
+                m->has_pending = 0;
+                dense(st, te, y);
+                if (!arrive(&k, y, te, err) || !check_loop(s, te, err) || !settle(&k, te, m->pending_gap, err)) return 0;
+                t = te;
+            } else if (m->pending_end <= t_end) {                    /* its end */
+                m->has_pending = 0;
+                t = m->pending_end;
+                if (!arrive(&k, st->y1, t, err)) return 0;
+                if ((m->pending_stop || t == t_end) && (!check_loop(s, t, err) || !settle(&k, t, -1, err))) return 0;
+            } else {                                                 /* the point inside it */
+                COUNT(&k, CNT_SERVED);
+                dense(st, t_end, y);
+                if (!arrive(&k, y, t_end, err) || !settle_served(&k, t_end, err)) return 0;
+                t = t_end;
+            }
+            continue;
+        }
+        /* a step reaches past the point up to the experiment's end (as far as a single doStep
+         * to it would), or without one LOOKAHEAD communication steps of this size */
+        double t_stop = !m->lookahead ? t_end : isfinite(s->stop_time) ? fmax(s->stop_time, t_end) : t_end + LOOKAHEAD * (t_end - m->t_step_start);
+        for (int j = 0; j < NC; j++)
+            if (m->t_close[j] < t_stop) t_stop = m->t_close[j];
+        if (!(m->h_try > 0.0) || !isfinite(m->h_try)) m->h_try = 1e-3;  /* a state set from outside */
+        double h = m->h_try;
+        int clipped = t + h >= t_stop;
+        if (clipped) h = t_stop - t;
+        memcpy(y, m->q, sizeof m->q);
+        memcpy(y + NQ, m->v, sizeof m->v);
+        Step st;
+        double e, te = INFINITY;
+        int gap_j = -1;
+        const ReplaySlot *rec = replay_find(w, t, h, y, m->closed, &inputs);
+        if (rec) {
+            COUNT(&k, CNT_REPLAYED);
+            e = rec->err;
+            st = rec->st;
+            te = rec->event;
+            gap_j = rec->gap;
+        } else {
+            double k0[NY];
+            if (!start_is(&start, m, t, y)) {
+                start.valid = 0;
+                if (rhs(&k, t, y, k0, &start.ev)) {
+                    start.valid = 1;
+                    start.t = t;
+                    memcpy(start.y, y, sizeof y);
+                    memcpy(start.closed, m->closed, sizeof start.closed);
+                }
+            }
+            Eval last;
+            if (start.valid) {
+                memcpy(k0, y + NQ, NQ * sizeof(double));
+                memcpy(k0 + NQ, start.ev.a, NQ * sizeof(double));
+                e = dopri_trial(&k, t, h, y, k0, &st, &last);
+            } else {
+                e = -1.0;
+            }
+            if (e >= 0.0 && e <= 1.0) te = find_event(&k, &st, &start.ev, &gap_j);
+            replay_store(w, t, h, y, m->closed, &inputs, e, e >= 0.0 && e <= 1.0 ? &st : NULL, te, gap_j);
+            if (e >= 0.0 && e <= 1.0) {
+                /* the last stage was evaluated at the step's end: the next trial's first */
+                start.valid = last.ok;
+                start.t = st.t0 + st.h;
+                memcpy(start.y, st.y1, sizeof start.y);
+                memcpy(start.closed, m->closed, sizeof start.closed);
+                start.ev = last;
+            }
+        }
+        if (!(e >= 0.0) || !isfinite(e)) {
+            if (t_stop > t_end && t + h > t_end) {
+                /* a step past the communication point failed: stay inside it */
+                m->lookahead = 0;
+                continue;
+            }
+            if (e < 0.0) message_set(err, "the mass matrix or the Delassus matrix of the closed contacts became singular near t = %.17g s", t);
+            else message_set(err, "the state became infinite or NaN near t = %.17g s: check the magnitudes of the parameters and inputs", t);
+            if (!(e < 0.0)) append_inputs(s, t, err);
+            return 0;
+        }
+        double fac = e == 0.0 ? 5.0 : fmin(5.0, fmax(0.2, 0.9 * pow(e, -0.2)));
+        if (e > 1.0) {
+            m->h_try = h * fmin(1.0, fac);
+            if (m->h_try < H_MIN_REL * (1.0 + fabs(t)) || t + m->h_try == t) {
+                message_set(err, "the step size fell below %.3g s at t = %.17g s (rtol and atol too tight, stiff mechanics, or inputs too large)", m->h_try, t);
+                append_inputs(s, t, err);
+                return 0;
+            }
+            continue;
+        }
+        COUNT(&k, CNT_ACCEPTED);
+        if (!clipped || h * fac < m->h_try) m->h_try = h * fac;
+        m->has_pending = 1;
+        m->pending = st;
+        m->pending_end = clipped ? t_stop : st.t0 + st.h;
+        m->pending_stop = clipped;
+        m->pending_event = te;
+        m->pending_gap = gap_j;
+        m->pending_inputs = inputs;
+        m->pending_params = params;
+    }
+    s->time = t_end;
+    return 1;
+}
+int model_initialize(FmuState *s, Message *err) {
+    MechState *m = &s->model;
+    Kernel k = {s, NULL};
+    memset(m, 0, sizeof *m);
+#if HAS_PLANT_CHECK
+    if (plant_check(s->r, err)) return 0;
+#endif
+    for (int i = 0; i < NQ; i++) {
+        m->q[i] = PAR(s, IDX_Q0[i]);
+        m->v[i] = PAR(s, IDX_V0[i]);
+    }
+    for (int j = 0; j < NC; j++) m->t_close[j] = INFINITY;
+    m->h_try = 1e-3;
+    m->t_event = s->time;
+    m->t_step_event = s->time;
+    m->t_loop = -INFINITY;
+    m->lookahead = NU == 0;
+    inputs_now(s, &m->last_inputs);
+    int none[NC];
+    memset(none, 0, sizeof none);
+    Eval ev;
+    evaluate(&k, s->time, m->q, m->v, none, &ev);
+    if (!ev.ok) { message_set(err, "the mass matrix M(q0) is not symmetric positive definite; check the mass and inertia parameters"); return 0; }
+    for (int j = 0; j < NC; j++) {
+        double w = normal_velocity(&ev, j, m->v);
+        if (!contact_on(s, j)) continue;
+        if (ev.f[j] < -gap_tol(s)) {
+            message_set(err, "the initial state is inside the obstacle of contact '%s': its gap is %.6g < 0; choose start values (%s) with a gap >= 0",
+                         CONTACT_NAMES[j], ev.f[j], START_VALUE_NAMES);
+            return 0;
+        }
+        if (ev.f[j] <= gap_tol(s) && w < -vel_tol(s)) {
+            message_set(err, "the initial velocity goes into the closed contact '%s' (normal velocity %.6g < 0); start with a velocity that leaves or slides on it",
+                         CONTACT_NAMES[j], w);
+            return 0;
+        }
+    }
+    if (!decide_contacts(&k, s->time, &ev, err)) return 0;
+    /* what initialization decided is the initial state, not an event of a step */
+    clear_step_events(m, s->time);
+    return 1;
+}
+
+void model_outputs(FmuState *s) {
+    MechState *m = &s->model;
+    Kernel k = {s, NULL};
+    Eval ev;
+    evaluate(&k, s->time, m->q, m->v, m->closed, &ev);
+    for (int i = 0; i < NQ; i++) {
+        s->r[IDX_Q[i]] = m->q[i];
+        s->r[IDX_V[i]] = m->v[i];
+        s->r[IDX_VPRE[i]] = m->v_pre[i];
+    }
+    /* Inputs set at this point may pull a closed contact (lambda < 0 held bilaterally); it opens
+     * at the start of the next step. What it pushes with now is the contact LCP's answer. */
+    double lam_out[NC];
+    int pulled = 0;
+    for (int j = 0; j < NC; j++) {
+        lam_out[j] = m->closed[j] ? ev.lambda[j] : 0.0;
+        pulled |= m->closed[j] && ev.lambda[j] < 0.0;     /* only set when M and D_C factored */
+    }
+    int K[NC], nk = pulled ? contact_candidates(s, &ev, K) : 0;
+    double lam[NC], scale;
+    if (nk > 0 && contact_lcp(&ev, K, nk, lam, NULL, &scale))
+        for (int i = 0; i < nk; i++) lam_out[K[i]] = lam[i];
+    /* a switched-off contact reports its geometric gap, which the kernel ignores */
+    double f_raw[NC], W_raw[NC * NQ], Wdv_raw[NC];
+    plant_gaps(s->r, m->q, m->v, f_raw, W_raw, Wdv_raw);
+    for (int j = 0; j < NC; j++) {
+        s->r[IDX_GAP[j]] = contact_on(s, j) ? ev.f[j] : f_raw[j];
+        s->r[IDX_LAMBDA[j]] = lam_out[j];
+        s->r[IDX_IMPULSE[j]] = m->impulse[j];
+        s->b[IDX_CLOSED[j]] = m->closed[j] && m->t_close[j] == INFINITY;
+    }
+    s->r[R_T_EVENT] = m->t_event;
+    s->r[R_T_STEP_EVENT] = m->step_has_inner ? m->t_step_event : s->time;
+    s->z[Z_IMPACTS] = m->impacts;
+    s->z[Z_STEP_EVENTS] = m->step_events;
+    static const int start_masks[] = Z_STEP_START_MASKS, first_masks[] = Z_STEP_FIRST_MASKS, last_masks[] = Z_STEP_LAST_MASKS;
+    for (int k = 0; k < N_EVENT_KINDS; k++) {
+        s->z[start_masks[k]] = (int)m->start_contacts[k];
+        s->z[first_masks[k]] = (int)m->first_contacts[k];
+        s->z[last_masks[k]] = (int)m->last_contacts[k];
+    }
+#if HAS_PLANT_OUTPUTS
+    plant_outputs(s->r, m->q, m->v);
+#endif
+}
+
+int model_output_derivative(FmuState *s, int idx, double *value) {
+    MechState *m = &s->model;
+    Kernel k = {s, NULL};
+    Eval ev;
+    evaluate(&k, s->time, m->q, m->v, m->closed, &ev);
+    if (!ev.ok) return 0;
+    for (int i = 0; i < NQ; i++) {
+        if (idx == IDX_Q[i]) { *value = m->v[i]; return 1; }
+        if (idx == IDX_V[i]) { *value = ev.a[i]; return 1; }
+    }
+    for (int j = 0; j < NC; j++)
+        if (idx == IDX_GAP[j]) { *value = normal_velocity(&ev, j, m->v); return 1; }
+    /* any other output (contact forces, plant outputs): central difference along the flow,
+     * state and inputs moved together by +-h */
+    double h = 1e-6 * (1.0 + fabs(s->time));
+    FmuState plus = *s, minus = *s;
+    for (int i = 0; i < NQ; i++) {
+        plus.model.q[i] += h * m->v[i];
+        plus.model.v[i] += h * ev.a[i];
+        minus.model.q[i] -= h * m->v[i];
+        minus.model.v[i] -= h * ev.a[i];
+    }
+    plus.time += h;
+    minus.time -= h;
+    model_outputs(&plus);
+    model_outputs(&minus);
+    *value = (plus.r[idx] - minus.r[idx]) / (2.0 * h);
+    return isfinite(*value);
+}
+
+#ifdef COSIM_COUNTERS
+void model_counters(const ModelWork *w, long long *out, int n) {
+    for (int c = 0; c < n && c < N_COUNTERS; c++) out[c] = w->count[c];
+}
+#endif
