@@ -31,7 +31,6 @@ import statistics
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import fmpy
@@ -43,34 +42,9 @@ from cosim.fmu import FMU
 from cosim.master import Master
 from cosim.scenario import Scenario
 
-ROOT = Path(__file__).resolve().parent.parent
+from _common import (ROOT, BaselineUnavailable, baseline_tree, compile_step_host, interleaved, run_step_host,
+                     step_host_command)
 BASELINE = "22f393c"    # the commit before the event contract (issue 10's "today")
-
-
-def interleaved(contestants: dict, repeat: int) -> dict:
-    """name -> (median wall time, outputs of every run), the contestants run in turn `repeat` times."""
-    times = {name: [] for name in contestants}
-    outs = {name: [] for name in contestants}
-    for _ in range(repeat):
-        for name, fn in contestants.items():
-            t0 = time.perf_counter()
-            outs[name].append(fn())
-            times[name].append(time.perf_counter() - t0)
-    return {name: (statistics.median(times[name]), outs[name]) for name in contestants}
-
-
-def compile_step_host(tmp: Path) -> Path:
-    exe = tmp / "step_host"
-    headers = Path(fmpy.__file__).parent / "c-code"
-    subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-I", str(headers),
-                    str(ROOT / "benchmarks" / "step_host.c"), "-o", str(exe), "-ldl"], check=True)
-    return exe
-
-
-def run_step_host(cmd: list[str]) -> dict:
-    """{"steps": N, "us_per_step": x, vr: final value, ...} from step_host's output."""
-    out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
-    return {k if not k.isdigit() else int(k): float(v) for k, v in (line.split() for line in out.splitlines())}
 
 
 def ball_section(repeat: int, stop: float, tmp: Path) -> None:
@@ -97,10 +71,7 @@ def ball_section(repeat: int, stop: float, tmp: Path) -> None:
         return fmpy.simulate_fmu(str(unzipdir), model_description=md, fmu_instance=slave, start_values=params,
                                  stop_time=stop, output_interval=step, output=names, terminate=False)
 
-    host = [str(compile_step_host(tmp)), str(unzipdir), md.coSimulation.modelIdentifier, md.guid, repr(stop),
-            repr(step), *(f"{vr[k]}={v!r}" for k, v in params.items()),
-            "real=" + ",".join(str(v.valueReference) for v in outputs if v.type == "Real"),
-            "integer=" + ",".join(str(v.valueReference) for v in outputs if v.type == "Integer")]
+    host = step_host_command(compile_step_host(tmp), unzipdir, md, stop, step, params, outputs)
     runs = interleaved({"fmpy": fmpy_run, "fixed": master(False), "located": master(True),
                         "host": lambda: run_step_host(host)}, repeat)
     slave.freeInstance()
@@ -178,14 +149,8 @@ def baseline_section(commit: str, repeat: int) -> None:
     fresh process, interleaved: the speed-up against the code before, on the same machine now."""
     code = ("import time; from cosim.scenario import Scenario; sc = Scenario('scenarios/arm_cyclic_pdplus.toml'); "
             "t0 = time.perf_counter(); r = sc.run(); print(time.perf_counter() - t0, len(r.events), r.steps)")
-    with tempfile.TemporaryDirectory(prefix="bench_baseline-") as tmp:
-        tree = Path(tmp) / "tree"
-        made = subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), commit],
-                              capture_output=True, text=True)
-        if made.returncode != 0:
-            print(f"\n3. baseline {commit}: not available here ({made.stderr.strip().splitlines()[-1]})")
-            return
-        try:
+    try:
+        with baseline_tree(commit) as tree:
             def runner(where: Path):
                 env = {**os.environ, "PYTHONPATH": str(where)}
 
@@ -194,15 +159,14 @@ def baseline_section(commit: str, repeat: int) -> None:
                                          text=True, check=True).stdout.split()
                     return float(out[0]), int(out[1]), int(out[2])
                 return run
-            subprocess.run([sys.executable, "-m", "cosim", "build"], cwd=tree, env={**os.environ, "PYTHONPATH": str(tree)},
-                           capture_output=True, check=True)
             runs = {commit: runner(tree), "this tree": runner(ROOT)}
             res = {name: [] for name in runs}
             for _ in range(repeat):
                 for name, fn in runs.items():
                     res[name].append(fn())
-        finally:
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], capture_output=True)
+    except BaselineUnavailable as err:
+        print(f"\n3. baseline {commit}: not available here ({err})")
+        return
     med = {name: statistics.median(r[0] for r in v) for name, v in res.items()}
     print(f"\n3. arm_cyclic_pdplus in a fresh process, at {commit} and here, median of {repeat} interleaved runs")
     for name, v in res.items():

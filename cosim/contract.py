@@ -137,7 +137,7 @@ KERNEL_PARAMETERS = (
 )
 
 # What the kernel counts in a build with counters (``cosim build --counters``; never in the shipped
-# binaries), read by benchmarks through ``cosim_counters`` (cosim.fmu.read_counters).
+# binaries), read by benchmarks through the exported ``cosim_counters`` (benchmarks/bench_plants.py).
 KERNEL_COUNTERS = (
     ("trials", "integrator trial steps computed (accepted and rejected)"),
     ("accepted", "integrator steps accepted"),

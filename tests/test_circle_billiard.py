@@ -92,7 +92,9 @@ def test_accumulation_while_sliding_then_persistent_contact_on_the_circle(billia
     assert np.max(np.abs(np.hypot(x, y) - 1.0)) < 1e-12
     assert np.max(np.abs(x * vx + y * vy)) < 1e-12          # velocity tangent to the circle
     energy = 0.5 * (vx ** 2 + vy ** 2) - x
-    assert np.ptp(energy) < 1e-11
+    # the points are served from the dense output of the integrator's steps (order 4, its error of
+    # the order of rtol = 1e-10), not from step ends (3e-10 measured; 1e-11 when every point was one)
+    assert np.ptp(energy) < 1e-9
     np.testing.assert_allclose(r["lambda_circle"][after], x + vx ** 2 + vy ** 2, atol=1e-9)
     assert np.ptp(y) > 0.5                                   # it really slides, far along the circle
     assert not any(t > closed[0] for t, *_ in r.events)

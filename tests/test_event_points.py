@@ -159,7 +159,7 @@ def test_an_elastic_wall_impact_lifts_the_tip_off_the_ground(open_fmu):
     """The same slide without torques and with e_n = 1: the wall's impulse (the ground takes none)
     lifts the tip off the ground at 0.16 m/s. Moreau's law: the ground contact opens at the impact
     (a detachment at the same instant) and the kinetic energy is kept."""
-    # failed before kernel.c released a closed contact that an impact sets leaving: no detachment,
+    # failed before the kernel released a closed contact that an impact sets leaving: no detachment,
     # the tip's vertical velocity projected to 0 and 0.082 J of 1.87 J of kinetic energy lost
     x0, vx0, x_w, tau = 0.6, 1.0, 0.61, (0.0, 0.0)
     q0, v0, params = arm_sliding_into_wall(x0, vx0, x_w, 1.0, tau)

@@ -136,11 +136,14 @@ def test_instances_are_independent(open_fmu):
 @pytest.mark.parametrize("order", [1, 2, 3])
 def test_polynomial_input_is_applied_exactly(open_fmu, order):
     """In flight, m h'' = F(t) - m g with F(t) = sum_k F_k t^k / k!: h is a polynomial in t and
-    the FMU must reproduce it to round-off across communication steps."""
+    the FMU must reproduce it to round-off across communication steps. The points in between are
+    served from the dense output of the integrator's steps (order 4: exact up to degree 4, so for
+    order 3, degree 5, only to the integrator's tolerance); with the stop time at t = 2 the last
+    point is the end of a step, which Dormand-Prince 5(4) makes exact up to degree 5."""
     m, h0 = 2.0, 50.0
     coeffs = [30.0, 4.0, -3.0, 1.5][: order + 1]
     ball = open_fmu("BouncingBall")
-    ball.initialize(parameters={"m": m, "h0": h0, "e": 0.5})
+    ball.initialize(parameters={"m": m, "h0": h0, "e": 0.5}, stop_time=2.0)
     ball.set("F", coeffs[0])
     for k in range(1, order + 1):
         ball.set_input_derivative("F", k, coeffs[k])

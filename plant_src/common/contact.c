@@ -35,6 +35,8 @@ static void gaps(Kernel *k, const double *q, const double *v, double *f, double 
 
 double normal_velocity(const Eval *ev, int j, const double *v) { return dot(NQ, &ev->W[j * NQ], v); }
 
+double delassus_diag(const Eval *ev, int j) { return dot(NQ, &ev->W[j * NQ], &ev->MinvWT[j * NQ]); }
+
 /* Delassus matrix D = W_S M^-1 W_S^T of the contacts in `set` (Bourgeot & Brogliato eq. 3). */
 void delassus(const Eval *ev, const int *set, int n, double *D) {
     for (int i = 0; i < n; i++)
@@ -143,9 +145,17 @@ int contact_lcp(const Eval *ev, const int *K, int nk, double *lam, double *acc, 
         b[i] = dot(NQ, &ev->W[K[i] * NQ], ev->MinvF) + ev->Wdv[K[i]];
         *scale = fmax(*scale, fabs(b[i]) / D[i * nk + i]);
     }
-    if (lcp_lemke(nk, D, b, lam, w) != 0) return 0;
-    if (acc) memcpy(acc, w, nk * sizeof(double));
-    return 1;
+    double residual;
+    int status = lcp_solve(nk, D, b, lam, w, &residual);
+    if (status == LCP_OK && acc) memcpy(acc, w, nk * sizeof(double));
+    return status;
+}
+
+/* A failed LCP said in one sentence: which one, over which contacts, why. */
+static void lcp_failure(Message *err, const char *which, int status, const int *set, int n, double t) {
+    message_set(err, "the %s LCP over %d contact%s (", which, n, n == 1 ? "" : "s");
+    for (int i = 0; i < n; i++) message_append(err, "%s%s", i ? ", " : "", CONTACT_NAMES[set[i]]);
+    message_append(err, ") failed at t = %.17g s: %s", t, lcp_status_text(status));
 }
 
 /* Mechanics at the current state, given (ev, from the caller at the same state) or evaluated. */
@@ -172,31 +182,35 @@ int decide_contacts(Kernel *k, double t, const Eval *given, Message *err) {
     int K[NC], nk = contact_candidates(s, ev, K);
     if (nk == 0) return 1;
     double lam[NC], acc[NC], scale;
-    if (!contact_lcp(ev, K, nk, lam, acc, &scale)) {
-        message_set(err, "the contact LCP has no solution at t = %.17g s (dependent contacts?)", t);
+    int status = contact_lcp(ev, K, nk, lam, acc, &scale);
+    if (status != LCP_OK) {
+        lcp_failure(err, "contact", status, K, nk, t);
         return 0;
     }
-    int close[NC], undecided = 0;
+    int close[NC], undecided[NC], any_undecided = 0;
     for (int i = 0; i < nk; i++) {
-        double tol = FORCE_CLOSED_REL * scale, Dii = normal_velocity(ev, K[i], &ev->MinvWT[K[i] * NQ]);
+        double tol = FORCE_CLOSED_REL * scale;
         close[i] = lam[i] > tol;
-        undecided |= !close[i] && acc[i] <= tol * Dii;
+        undecided[i] = !close[i] && acc[i] <= tol * delassus_diag(ev, K[i]);
+        any_undecided |= undecided[i];
     }
-    if (undecided) {
-        double dt = T_NEXT_ORDER * (1.0 + fabs(t)), q[NQ], v[NQ], lam2[NC], acc2[NC], scale2;
+    if (any_undecided) {
+        /* along the motion the LCP's answer gives: a = M^-1 (F + W_K^T lambda) */
+        double dt = T_NEXT_ORDER * (1.0 + fabs(t)), q[NQ], v[NQ], a[NQ], lam2[NC], acc2[NC], scale2;
+        memcpy(a, ev->MinvF, sizeof a);
+        for (int i = 0; i < nk; i++)
+            for (int c = 0; c < NQ; c++) a[c] += ev->MinvWT[K[i] * NQ + c] * lam[i];
         for (int c = 0; c < NQ; c++) {
             q[c] = m->q[c] + dt * m->v[c];
-            v[c] = m->v[c] + dt * ev->a[c];
+            v[c] = m->v[c] + dt * a[c];
         }
         int none[NC];
         memset(none, 0, sizeof none);
         Eval later;
         evaluate(k, t + dt, q, v, none, &later);
-        if (later.ok && contact_lcp(&later, K, nk, lam2, acc2, &scale2))
-            for (int i = 0; i < nk; i++) {
-                double tol = FORCE_CLOSED_REL * scale, Dii = normal_velocity(ev, K[i], &ev->MinvWT[K[i] * NQ]);
-                if (!close[i] && acc[i] <= tol * Dii) close[i] = lam2[i] > FORCE_CLOSED_REL * scale2;
-            }
+        if (later.ok && contact_lcp(&later, K, nk, lam2, acc2, &scale2) == LCP_OK)
+            for (int i = 0; i < nk; i++)
+                if (undecided[i]) close[i] = lam2[i] > FORCE_CLOSED_REL * scale2;
     }
     for (int i = 0; i < nk; i++) {
         int j = K[i], was = m->closed[j];
@@ -212,17 +226,20 @@ int decide_contacts(Kernel *k, double t, const Eval *given, Message *err) {
     return 1;
 }
 
-/* Solves the impact LCP over `act` from velocity vm; eff_e is the restitution used per contact. */
+/* Solves the impact LCP over `act` from velocity vm; eff_e is the restitution used per contact.
+ * Returns the LcpStatus. */
 static int impact_lcp(const Eval *ev, const int *act, int na, const double *eff_e, const double *vm,
                       double *P, double *vp) {
     double D[NC * NC] = {0}, b[NC] = {0}, w[NC];
     delassus(ev, act, na, D);
     for (int i = 0; i < na; i++) b[i] = (1.0 + eff_e[i]) * dot(NQ, &ev->W[act[i] * NQ], vm);
-    if (lcp_lemke(na, D, b, P, w) != 0) return 0;
+    double residual;
+    int status = lcp_solve(na, D, b, P, w, &residual);
+    if (status != LCP_OK) return status;
     memcpy(vp, vm, NQ * sizeof(double));
     for (int i = 0; i < na; i++)
         for (int c = 0; c < NQ; c++) vp[c] += ev->MinvWT[act[i] * NQ + c] * P[i];
-    return 1;
+    return LCP_OK;
 }
 
 /* Impacts due now: open contacts touching with approaching velocity; ev is the evaluation at the
@@ -244,8 +261,9 @@ static int impact(Kernel *k, double t, Eval *ev, Message *err) {
     }
     if (!approaching) return decide_contacts(k, t, ev, err);
     double P[NC], vp[NQ];
-    if (!impact_lcp(ev, act, na, e, m->v, P, vp)) {
-        message_set(err, "the impact LCP has no solution at t = %.17g s", t);
+    int status = impact_lcp(ev, act, na, e, m->v, P, vp);
+    if (status != LCP_OK) {
+        lcp_failure(err, "impact", status, act, na, t);
         return 0;
     }
     /* contacts whose remaining bounces are below resolution: sum the series, hold the contact */
@@ -266,8 +284,8 @@ static int impact(Kernel *k, double t, Eval *ev, Message *err) {
         }
     }
     memcpy(m->v_pre, m->v, sizeof m->v_pre);
-    if (zeno && !impact_lcp(ev, act, na, e, m->v, P, vp)) {
-        message_set(err, "the impact LCP has no solution at t = %.17g s", t);
+    if (zeno && (status = impact_lcp(ev, act, na, e, m->v, P, vp)) != LCP_OK) {
+        lcp_failure(err, "impact", status, act, na, t);
         return 0;
     }
     memcpy(m->v, vp, sizeof m->v);
@@ -321,6 +339,11 @@ int settle(Kernel *k, double t, int located, Message *err) {
     FmuState *s = k->s;
     MechState *m = &s->model;
     for (int j = 0; j < NC; j++) {
+        if (!contact_on(s, j) && m->closed[j]) {     /* a tunable switch turned it off */
+            m->closed[j] = 0;
+            m->t_close[j] = INFINITY;
+            record_event(s, EV_DETACHED, j, t);
+        }
         if (m->t_close[j] <= t + T_ROUND * (1.0 + fabs(t))) {
             m->t_close[j] = INFINITY;
             record_event(s, EV_CLOSED, j, t);

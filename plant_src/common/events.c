@@ -123,9 +123,8 @@ double find_event(Kernel *k, const Step *st, const Eval *ev0, int *gap_j) {
             x->ga = x->mo.divided ? x->mo.v0 : ev0->f[j];
         } else {
             /* against the larger of its force and the force that would hold it alone */
-            double Djj = normal_velocity(ev0, j, &ev0->MinvWT[j * NQ]);
             double bj = normal_velocity(ev0, j, ev0->MinvF) + ev0->Wdv[j];
-            x->threshold = -FORCE_MONITOR_REL * fmax(fabs(ev0->lambda[j]), fabs(bj) / Djj);
+            x->threshold = -FORCE_MONITOR_REL * fmax(fabs(ev0->lambda[j]), fabs(bj) / delassus_diag(ev0, j));
             x->ga = ev0->lambda[j];
             any_closed |= x->live;
         }

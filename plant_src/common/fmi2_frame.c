@@ -401,7 +401,7 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 /* ---------------------------------------------------------------- FMU state */
 
 #define STATE_MAGIC "cosimFS"
-#define STATE_VERSION 2u     /* 2: the kernel's per-contact event masks (the event contract) */
+#define STATE_VERSION 3u     /* 2: the kernel's per-contact event masks (the event contract); 3: its pending step */
 
 typedef struct {
     char magic[8];
@@ -652,7 +652,7 @@ fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2Stri
 
 #if defined(COSIM_COUNTERS) && defined(MODEL_HAS_COUNTERS)
 void model_counters(const ModelWork *w, long long *out, int n);
-/* The kernel's counters since instantiation, in the order of cosim/contract.py KERNEL_COUNTERS;
+/* The kernel's counters since instantiation or fmi2Reset, in the order of cosim/contract.py KERNEL_COUNTERS;
  * only in a build with counters (cosim build --counters), never in the shipped binaries. */
 __attribute__((visibility("default"))) int cosim_counters(fmi2Component c, long long *out, int n) {
     if (!c || !out) return -1;

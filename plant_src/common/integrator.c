@@ -76,13 +76,11 @@ double dopri_trial(Kernel *k, double t, double h, const double *y, const double 
 /* Whether a and b are the same functions of time: equal derivatives, equal values, and where
  * a derivative is not zero the same expansion point. */
 int inputs_same(const InputFunctions *a, const InputFunctions *b) {
+    /* bit for bit: 0.0 and -0.0 are different inputs */
     for (int i = 0; i < NU; i++) {
-        if (a->u[i] != b->u[i]) return 0;
+        if (memcmp(&a->u[i], &b->u[i], sizeof a->u[i]) || memcmp(a->du[i], b->du[i], sizeof a->du[i])) return 0;
         int moving = 0;
-        for (int o = 0; o < MAX_INPUT_ORDER; o++) {
-            if (a->du[i][o] != b->du[i][o]) return 0;
-            moving |= a->du[i][o] != 0.0;
-        }
+        for (int o = 0; o < MAX_INPUT_ORDER; o++) moving |= a->du[i][o] != 0.0;
         if (moving && a->t_input[i] != b->t_input[i]) return 0;
     }
     return 1;

@@ -55,6 +55,7 @@
 #define T_NEXT_ORDER 1e-7
 #define H_MIN_REL 1e-14
 #define LOOKAHEAD 1e4      /* without a stop time, steps reach this many communication steps ahead */
+#define EVENT_STEP_RATIO 4  /* past the point, the step after an event <= this x the time to it */
 #define SAMPLES 4          /* points per step at which the event functions are sampled */
 #define MAX_LOOP 50        /* events at one instant before the kernel gives up */
 
@@ -102,11 +103,13 @@ KERNEL_INTERNAL void evaluate(Kernel *k, double t, const double *q, const double
 /* the multipliers and acceleration of ev for another set of held contacts (no new evaluation) */
 KERNEL_INTERNAL void hold(Eval *ev, const int *held);
 KERNEL_INTERNAL void delassus(const Eval *ev, const int *set, int n, double *D);
+KERNEL_INTERNAL double delassus_diag(const Eval *ev, int j);  /* W_j M^-1 W_j^T */
 KERNEL_INTERNAL double normal_velocity(const Eval *ev, int j, const double *v);
 KERNEL_INTERNAL int project(Kernel *k, double t, const Eval *ev_at_q);
 KERNEL_INTERNAL int settle(Kernel *k, double t, int located, Message *err);
 KERNEL_INTERNAL int decide_contacts(Kernel *k, double t, const Eval *given, Message *err);
 KERNEL_INTERNAL int contact_candidates(const FmuState *s, const Eval *ev, int *K);
+/* the contact LCP over K; returns its LcpStatus (linalg.h) */
 KERNEL_INTERNAL int contact_lcp(const Eval *ev, const int *K, int nk, double *lam, double *acc, double *scale);
 
 /* ---------------------------------------------------------------- the impact law (contact_law.c) */

@@ -51,6 +51,7 @@ typedef struct {
     Step pending;
     double pending_end;      /* the time its end stands for (a stop it was cut at, exactly) */
     int pending_stop;        /* it was cut at a stop: the state is settled at its end */
+    double served_time;      /* the point it served last: a doStep from another time drops it */
     double pending_event;    /* the earliest event find_event located on it (> its end if none) */
     int pending_gap;         /* the open contact whose gap gave it, -1 if none */
     InputFunctions pending_inputs;
@@ -61,12 +62,12 @@ typedef struct {
 
 /* Replay: the trials of the last steps, keyed by everything they depend on. A step retaken after
  * a rollback to a state already stepped from, with the same inputs and parameters, is replayed. */
-#define REPLAY_SLOTS 64
+#define REPLAY_SLOTS 256
 typedef struct {
     int used;
     double t, h, y[NY];
     int closed[NC];
-    unsigned long long params;   /* hash of the Real parameters */
+    unsigned long long params;   /* hash of the parameters (Real, Integer, Boolean) */
     InputFunctions inputs;
     double err;                  /* scaled error norm of the trial, -1 if the mechanics failed */
     Step st;                     /* when accepted (err <= 1) */

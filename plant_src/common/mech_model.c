@@ -122,6 +122,9 @@ int model_do_step(FmuState *s, ModelWork *w, double t_end, Message *err) {
     m->lookahead = NU == 0 || inputs_same(&inputs, &m->last_inputs);
     m->last_inputs = inputs;
     if (m->has_pending && (!inputs_same(&inputs, &m->pending_inputs) || params != m->pending_params)) m->has_pending = 0;
+    /* the host's communication point may differ from the served one by its rounding (the frame
+     * accepts 1e-12 (1 + |t|)): the state is at the served time, and its step goes on from there */
+    if (m->has_pending) s->time = t = m->served_time;
     clear_step_events(m, t);
     if (!m->has_pending && !settle(&k, t, -1, err)) return 0;
     Start start = {0};
@@ -221,6 +224,12 @@ int model_do_step(FmuState *s, ModelWork *w, double t_end, Message *err) {
         }
         COUNT(&k, CNT_ACCEPTED);
         if (!clipped || h * fac < m->h_try) m->h_try = h * fac;
+        /* A step free of the grid would grow without bound where the error estimate is zero
+         * (polynomial flights): the next one is kept within EVENT_STEP_RATIO times the time to
+         * the event this one found, so that the dense output that locates the next event is not
+         * a polynomial of a much longer step, whose rounding grows with its length squared. */
+        if (t_stop > t_end && te > st.t0 && te <= st.t0 + st.h)
+            m->h_try = fmin(m->h_try, fmax(EVENT_STEP_RATIO * (te - st.t0), 1e-3 * m->h_try));
         m->has_pending = 1;
         m->pending = st;
         m->pending_end = clipped ? t_stop : st.t0 + st.h;
@@ -231,6 +240,7 @@ int model_do_step(FmuState *s, ModelWork *w, double t_end, Message *err) {
         m->pending_params = params;
     }
     s->time = t_end;
+    m->served_time = t_end;
     return 1;
 }
 int model_initialize(FmuState *s, Message *err) {
@@ -296,11 +306,13 @@ void model_outputs(FmuState *s) {
     }
     int K[NC], nk = pulled ? contact_candidates(s, &ev, K) : 0;
     double lam[NC], scale;
-    if (nk > 0 && contact_lcp(&ev, K, nk, lam, NULL, &scale))
+    if (nk > 0 && contact_lcp(&ev, K, nk, lam, NULL, &scale) == LCP_OK)
         for (int i = 0; i < nk; i++) lam_out[K[i]] = lam[i];
     /* a switched-off contact reports its geometric gap, which the kernel ignores */
-    double f_raw[NC], W_raw[NC * NQ], Wdv_raw[NC];
-    plant_gaps(s->r, m->q, m->v, f_raw, W_raw, Wdv_raw);
+    double f_raw[NC] = {0}, W_raw[NC * NQ], Wdv_raw[NC];
+    int all_on = 1;
+    for (int j = 0; j < NC; j++) all_on &= contact_on(s, j);
+    if (!all_on) plant_gaps(s->r, m->q, m->v, f_raw, W_raw, Wdv_raw);
     for (int j = 0; j < NC; j++) {
         s->r[IDX_GAP[j]] = contact_on(s, j) ? ev.f[j] : f_raw[j];
         s->r[IDX_LAMBDA[j]] = lam_out[j];
