@@ -1,14 +1,17 @@
 """cosim build: generated description, exported symbols, GUID, incremental rebuild, errors, and
 the FMU's own sources rebuilt by `fmpy compile`."""
+import os
 import shutil
 import subprocess
 import sys
 import zipfile
+from concurrent.futures import ThreadPoolExecutor
 
 import fmpy
+import numpy as np
 import pytest
 
-from cosim.build import ROOT, BuildError, build_model
+from cosim.build import ROOT, STRICT_FLAGS, BuildError, build_model, model_dirs
 from cosim.fmu import FMU
 from cosim.master import simulate_plant
 from cosim.spec import SpecError, load_spec
@@ -100,3 +103,54 @@ def test_fmpy_compile_rebuilds_the_binary_from_the_shipped_sources(fmus, tmp_pat
     assert len(results[0].time) == len(results[1].time)
     assert abs(results[0].impact_times() - results[1].impact_times()).max() < 1e-12
     assert abs(results[0]["h"] - results[1]["h"]).max() < 1e-12
+
+
+def test_every_model_builds_with_the_strict_flags_and_computes_the_same(tmp_path):
+    """The issue: dopri_step read uninitialised stage values after a failed right-hand side, and
+    gcc 12 with -O3 -Wall -Wextra -Wpedantic -Werror refused it. Every model folder (plant_src/*,
+    controllers/*, tests/plants/*) is built with STRICT_FLAGS on top of the normal flags."""
+    # guards: no model fails the strictest build (a failure names the model and quotes the
+    # compiler); each strict FMU carries its own GUID (the flags are part of it); and -O3 changes no
+    # number: BouncingBall and TwoLinkArm from the strict build run bit for bit as from the normal one
+    dirs = model_dirs(ROOT / "plant_src", ROOT / "controllers", ROOT / "tests" / "plants")
+    assert len(dirs) >= 11, dirs
+
+    def build(job):
+        folder, flags, where = job
+        try:
+            fmu, _ = build_model(folder, tmp_path / where, build_root=tmp_path / f"build-{where}", extra_flags=flags)
+            return fmu, None
+        except BuildError as err:
+            return None, str(err)
+    compare = {"BouncingBall": ("bouncing_ball", {"e": 0.7}, 6.0), "TwoLinkArm": ("two_link_arm", {"wall": True}, 4.0)}
+    jobs = ([(d, STRICT_FLAGS, "strict") for d in dirs]
+            + [(ROOT / "plant_src" / d, (), "normal") for d, _, _ in compare.values()])
+    with ThreadPoolExecutor(max_workers=max(2, os.cpu_count() or 2)) as pool:
+        results = list(pool.map(build, jobs))
+    failed = [err for _, err in results if err]
+    assert not failed, "\n\n".join(failed)
+    strict, normal = results[:len(dirs)], results[len(dirs):]
+    assert len({fmpy.read_model_description(str(f)).guid for f, _ in strict}) == len(dirs)
+    for (name, (_, params, stop)), (normal_fmu, _) in zip(compare.items(), normal):
+        strict_fmu = tmp_path / "strict" / f"{name}.fmu"
+        assert fmpy.read_model_description(str(strict_fmu)).guid != fmpy.read_model_description(str(normal_fmu)).guid
+        runs = []
+        for path in (normal_fmu, strict_fmu):
+            with FMU(path) as fmu:
+                fmu.initialize(parameters=params)
+                runs.append(simulate_plant(fmu, stop, 0.01))
+        assert len(runs[0].events) > 30
+        assert np.array_equal(runs[0].time, runs[1].time) and np.array_equal(runs[0].values, runs[1].values), name
+
+
+def test_the_strict_flags_are_in_force(tmp_path):
+    # guards: that the test above can fail: BouncingBall with a stray ';' at file scope (ISO C
+    # does not allow it; only -Wpedantic says so) builds with the normal flags and fails the strict
+    # build with a BuildError that names the model and the warning
+    src = copy_plant(tmp_path)
+    (src / "model.c").write_text((src / "model.c").read_text() + "\n;\n")
+    fmu, rebuilt = build_model(src, tmp_path / "normal", build_root=tmp_path / "build-normal")
+    assert rebuilt and fmu.exists()
+    with pytest.raises(BuildError) as err:
+        build_model(src, tmp_path / "strict", build_root=tmp_path / "build-strict", extra_flags=STRICT_FLAGS)
+    assert "BouncingBall" in str(err.value) and "model.c" in str(err.value) and "pedantic" in str(err.value)

@@ -366,6 +366,7 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
         for (size_t i = 0; i < nvr; i++) {                                                              \
             const VarInfo *v = lookup(in, #FN, vr[i], TYPE);                                            \
             if (!v || !settable(in, #FN, v)) return fmi2Error;                                          \
+            if (v->causality == C_PARAMETER) in->s.param_hash = 0;                                      \
             CHECK                                                                                       \
             in->s.ARRAY[v->index] = value[i];                                                           \
         }                                                                                               \

@@ -82,21 +82,6 @@ static int arrive(Kernel *k, const double *y, double t, Message *err) {
     return 1;
 }
 
-/* Settles the state at a communication point served from the pending step; if anything happened
- * there (it can only if the contact LCP decides differently from the multipliers' signs), the
- * integrator starts again from it. */
-static int settle_served(Kernel *k, double t, Message *err) {
-    MechState *m = &k->s->model;
-    int closed[NC], events = m->step_events;
-    double v[NQ];
-    memcpy(closed, m->closed, sizeof closed);
-    memcpy(v, m->v, sizeof v);
-    if (!settle(k, t, -1, err)) return 0;
-    if (m->step_events != events || memcmp(closed, m->closed, sizeof closed) || memcmp(v, m->v, sizeof v))
-        m->has_pending = 0;
-    return 1;
-}
-
 /* The evaluation at the start of the next trial, kept while it is still that point (a rejected
  * trial starts again from it; an accepted one ends where the next starts, first same as last). */
 typedef struct {
@@ -116,7 +101,9 @@ int model_do_step(FmuState *s, ModelWork *w, double t_end, Message *err) {
     double t = s->time, y[NY];
     InputFunctions inputs;
     inputs_now(s, &inputs);
-    unsigned long long params = parameter_hash(s);
+    /* hashed once per parameter change, not per step (the frame zeroes it when one is set) */
+    if (s->param_hash == 0) s->param_hash = parameter_hash(s) | 1u;
+    unsigned long long params = s->param_hash;
     w->params = params;
     /* a host that sets its inputs to what they were lets steps reach past its points */
     m->lookahead = NU == 0 || inputs_same(&inputs, &m->last_inputs);
@@ -132,7 +119,9 @@ int model_do_step(FmuState *s, ModelWork *w, double t_end, Message *err) {
         if (m->has_pending) {
             const Step *st = &m->pending;
             double te = m->pending_event;
-            if (te <= st->t0 + st->h && te <= t_end) {            /* an event on it */
+            /* an event on it, up to the point or within rounding after it (a host that steps to
+             * an event time it read lands within an ulp of the located root) */
+            if (te <= st->t0 + st->h && te <= t_end + T_ROUND * (1.0 + fabs(t_end))) {
                 m->has_pending = 0;
                 dense(st, te, y);
                 if (!arrive(&k, y, te, err) || !check_loop(s, te, err) || !settle(&k, te, m->pending_gap, err)) return 0;
@@ -143,9 +132,12 @@ int model_do_step(FmuState *s, ModelWork *w, double t_end, Message *err) {
                 if (!arrive(&k, st->y1, t, err)) return 0;
                 if ((m->pending_stop || t == t_end) && (!check_loop(s, t, err) || !settle(&k, t, -1, err))) return 0;
             } else {                                                 /* the point inside it */
+                /* not settled: the step's event functions were watched up to its end, so nothing
+                 * happens here that was not located (settling would make the record depend on the
+                 * grid, at marginal multipliers) */
                 COUNT(&k, CNT_SERVED);
                 dense(st, t_end, y);
-                if (!arrive(&k, y, t_end, err) || !settle_served(&k, t_end, err)) return 0;
+                if (!arrive(&k, y, t_end, err)) return 0;
                 t = t_end;
             }
             continue;
@@ -228,7 +220,7 @@ int model_do_step(FmuState *s, ModelWork *w, double t_end, Message *err) {
          * (polynomial flights): the next one is kept within EVENT_STEP_RATIO times the time to
          * the event this one found, so that the dense output that locates the next event is not
          * a polynomial of a much longer step, whose rounding grows with its length squared. */
-        if (t_stop > t_end && te > st.t0 && te <= st.t0 + st.h)
+        if (m->lookahead && te > st.t0 && te <= st.t0 + st.h)
             m->h_try = fmin(m->h_try, fmax(EVENT_STEP_RATIO * (te - st.t0), 1e-3 * m->h_try));
         m->has_pending = 1;
         m->pending = st;

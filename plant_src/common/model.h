@@ -38,6 +38,8 @@ typedef struct {
     double du[ALLOC(NU)][MAX_INPUT_ORDER];
     double t_input[ALLOC(NU)];
     double stop_time;        /* fmi2SetupExperiment's stopTime, INFINITY if not defined */
+    unsigned long long param_hash;  /* a model's hash of its parameters; 0: not known (the frame
+                                     * zeroes it whenever a parameter is set) */
     int outputs_valid;
     MODEL_STATE_TYPE model;
 } FmuState;
