@@ -154,13 +154,16 @@ def test_juggler_zero_input_falls_together_without_events(open_fmu):
 @pytest.mark.parametrize("slope", [1e-9, 1e-12])
 def test_juggler_ramp_below_resolution_still_keeps_the_ball_on_the_table(open_fmu, slope):
     # guards: a slope whose push over T_NEXT_ORDER = 1e-7 s is below the rounding of the table's
-    # weight (slope 1e-7 < ulp(m2 g) / 2, slope < 8.9e-9 N/s) is not seen by the decision at
-    # t = 0; the contact must still close by the first communication point, and the motion is
-    # the closed form to rounding (the penetration before is O(slope t^3 / m2) < 1e-15 m)
+    # weight (slope 1e-7 < ulp(m2 g) / 2, slope < 8.9e-9 N/s) is seen by the longer look-ahead
+    # (1e-5 s, 1e-3 s); where even that is below rounding the contact must still close by the first
+    # communication point, and the motion is the closed form to rounding (the penetration before
+    # is O(slope t^3 / m2) < 1e-15 m)
     fmu = open_fmu("Juggler1D")
     fmu.initialize(parameters=AT_REST)
     t, r = ramp(fmu, "u", slope, JUGGLER)
     assert 0.0 <= r["t_event"][1] <= 0.01 and np.all(r["in_contact"][1:] == 1)
+    if slope * 1e-3 > 2 * np.spacing(G):     # seen at 1e-3 s: closed at t = 0
+        assert r["t_event"][1] == 0.0
     assert np.all(r["step_events"][2:] == 0)
     check_ball_on_table(t, r, slope)
 
@@ -303,11 +306,14 @@ def test_circle_billiard_tangential_ramp_slides_along_the_rim(open_fmu, slope):
     fmu = open_fmu("CircleBilliard")
     fmu.initialize(parameters={"x0": 1.0, "y0": 0.0, "vx0": 0.0, "vy0": 0.0})
     m, R = fmu.get("m"), fmu.get("R")
-    t, r = ramp(fmu, "uy", slope, ["x", "y", "vx", "vy", "lambda_circle", "closed_circle", "impacts", "gap_circle"])
+    t, r = ramp(fmu, "uy", slope, ["x", "y", "vx", "vy", "lambda_circle", "closed_circle", "impacts", "gap_circle",
+                                  "t_event"])
     ref = solve_ivp(lambda s, z: [z[1], slope * s * math.cos(z[0]) / (m * R)], (0.0, 1.0), [0.0, 0.0],
                     method="DOP853", rtol=1e-13, atol=1e-15, t_eval=t)
     phi, dphi = ref.y
-    assert r["impacts"][-1] == 0 and np.all(r["closed_circle"][-50:] == 1)
+    # the contact closes at t = 0 on every grid (decided where the force first appears: the
+    # next-order look-ahead grows until it is decided; at 1e-7 s the force is O(1e-28))
+    assert r["impacts"][-1] == 0 and np.all(r["closed_circle"][1:] == 1) and r["t_event"][1] == 0.0
     assert np.min(r["gap_circle"]) >= -1e-13
     ok, err = close_to(np.arctan2(r["y"], r["x"]), phi, 1e-9)
     assert ok, f"phi off the sliding reference by {err:.3g}"

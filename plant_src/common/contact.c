@@ -95,6 +95,13 @@ int project(Kernel *k, double t, const Eval *ev_at_q) {
         if (m->closed[j]) C[nc++] = j;
     }
     if (nc == 0) return 1;
+    if (!ev_at_q) {
+        /* on the constraints already (a resting contact): the gaps tell, without the mechanics */
+        double f[NC], W[NC * NQ], Wdv[NC], worst = 0.0;
+        gaps(k, m->q, m->v, f, W, Wdv);
+        for (int i = 0; i < nc; i++) worst = fmax(worst, fmax(fabs(f[C[i]]), fabs(dot(NQ, &W[C[i] * NQ], m->v))));
+        if (worst == 0.0) return 1;
+    }
     Eval ev;
     const Eval *cur = ev_at_q;
     for (int pass = 0; pass < 4; pass++) {
@@ -194,23 +201,40 @@ int decide_contacts(Kernel *k, double t, const Eval *given, Message *err) {
         undecided[i] = !close[i] && acc[i] <= tol * delassus_diag(ev, K[i]);
         any_undecided |= undecided[i];
     }
-    if (any_undecided) {
-        /* along the motion the LCP's answer gives: a = M^-1 (F + W_K^T lambda) */
-        double dt = T_NEXT_ORDER * (1.0 + fabs(t)), q[NQ], v[NQ], a[NQ], lam2[NC], acc2[NC], scale2;
-        memcpy(a, ev->MinvF, sizeof a);
-        for (int i = 0; i < nk; i++)
-            for (int c = 0; c < NQ; c++) a[c] += ev->MinvWT[K[i] * NQ + c] * lam[i];
-        for (int c = 0; c < NQ; c++) {
-            q[c] = m->q[c] + dt * m->v[c];
-            v[c] = m->v[c] + dt * a[c];
-        }
-        int none[NC];
+    /* Undecided contacts: the motion is followed a moment dt along, the touching contacts held
+     * (NEXT_ORDER_SUBSTEPS explicit Euler steps, enough for the sign of the first term that is
+     * not zero: the relative threshold compares the force with a scale of the same order), and
+     * the contact LCP asked again there; dt grows by 100 until every contact is decided, for a
+     * force that appears at a higher order in time (a tangential push on a curved contact) or
+     * whose first order is below the rounding of the others (a very slow ramp). */
+    for (double dt = T_NEXT_ORDER * (1.0 + fabs(t)); any_undecided && dt <= T_NEXT_ORDER_MAX * (1.0 + fabs(t)); dt *= 100.0) {
+        int held[NC], none[NC];
+        memset(held, 0, sizeof held);
         memset(none, 0, sizeof none);
-        Eval later;
-        evaluate(k, t + dt, q, v, none, &later);
-        if (later.ok && contact_lcp(&later, K, nk, lam2, acc2, &scale2) == LCP_OK)
-            for (int i = 0; i < nk; i++)
-                if (undecided[i]) close[i] = lam2[i] > FORCE_CLOSED_REL * scale2;
+        for (int i = 0; i < nk; i++) held[K[i]] = close[i] || undecided[i];
+        double q[NQ], v[NQ], lam2[NC], acc2[NC], scale2, h = dt / NEXT_ORDER_SUBSTEPS;
+        memcpy(q, m->q, sizeof q);
+        memcpy(v, m->v, sizeof v);
+        Eval at;
+        int ok = 1;
+        for (int n = 0; n < NEXT_ORDER_SUBSTEPS && ok; n++) {
+            evaluate(k, t + n * h, q, v, held, &at);
+            ok = at.ok;
+            for (int c = 0; c < NQ; c++) {
+                q[c] += h * v[c];
+                v[c] += h * at.a[c];
+            }
+        }
+        if (ok) evaluate(k, t + dt, q, v, none, &at);
+        if (!ok || !at.ok || contact_lcp(&at, K, nk, lam2, acc2, &scale2) != LCP_OK) break;
+        any_undecided = 0;
+        for (int i = 0; i < nk; i++) {
+            if (!undecided[i]) continue;
+            double tol = FORCE_CLOSED_REL * scale2;
+            if (lam2[i] > tol) close[i] = 1;
+            undecided[i] = !close[i] && acc2[i] <= tol * delassus_diag(&at, K[i]);
+            any_undecided |= undecided[i];
+        }
     }
     for (int i = 0; i < nk; i++) {
         int j = K[i], was = m->closed[j];

@@ -41,9 +41,10 @@
  *   FORCE_CLOSED_REL          a contact LCP force above FORCE_CLOSED_REL x its scale closes it
  *   FORCE_MONITOR_REL         a multiplier must fall below -FORCE_MONITOR_REL x its scale
  *   T_ROUND                   two times within T_ROUND (1 + |t|) are one instant
- *   T_NEXT_ORDER              a contact with neither force nor acceleration is decided by the
- *                             contact LCP T_NEXT_ORDER (1 + |t|) later (the ratio of force to
- *                             scale it looks at does not depend on that interval to first order)
+ *   T_NEXT_ORDER(_MAX)        a contact with neither force nor acceleration is decided by the
+ *                             contact LCP T_NEXT_ORDER (1 + |t|) later, then 100 and 10^4 times
+ *                             later while still undecided (the ratio of force to scale it looks
+ *                             at does not depend on that interval at the leading order)
  *   H_MIN_REL                 the smallest step, H_MIN_REL (1 + |t|)
  *   linalg.c                  the pivot tests of Cholesky and Lemke, and the LCP residual check
  *   fmi2_frame.c              a communication point within 1e-12 (1 + |t|) of the FMU's time */
@@ -53,6 +54,8 @@
 #define FORCE_MONITOR_REL 1e-10
 #define T_ROUND 1e-15
 #define T_NEXT_ORDER 1e-7
+#define T_NEXT_ORDER_MAX 1e-3
+#define NEXT_ORDER_SUBSTEPS 4
 #define H_MIN_REL 1e-14
 #define LOOKAHEAD 1e4      /* without a stop time, steps reach this many communication steps ahead */
 #define EVENT_STEP_RATIO 4  /* past the point, the step after an event <= this x the time to it */
