@@ -86,7 +86,7 @@ def test_vertex_impact_solves_the_two_contact_lcp(juggler, omega0, e):
     """A ball falling on the wedge's vertex strikes both faces at once; the kernel's LCP must give
     0 <= P _|_ W q'+ + e W q'- >= 0 and lose -1/2 (1-e)/(1+e) dq^T M dq of kinetic energy."""
     alpha = 0.3
-    juggler.initialize(parameters={"x0": 0.0, "y0": 1.0, "alpha": alpha, "omega0": omega0, "e": e,
+    juggler.initialize(parameters={"x0": 0.0, "y0": 1.0, "alpha": alpha, "wedge": True, "omega0": omega0, "e": e,
                                    "m1": M1, "I2": I2})
     r = simulate_plant(juggler, 0.6, 0.05)
     i = np.flatnonzero(r.time == r.impact_times()[0])[-1]
@@ -202,3 +202,25 @@ def test_ball_at_rest_on_a_tilted_bar_slides_without_chatter(open_fmu):
     np.testing.assert_allclose(s, s0 - G * np.sin(th) * r.time ** 2 / 2, atol=1e-6)
     np.testing.assert_allclose(r["lambda_face1"], M1 * G * np.cos(th), rtol=1e-6)
     assert np.max(np.abs(r["gap_face1"])) < 1e-12
+
+
+@pytest.mark.parametrize("wedge, alpha", [(True, 0.0), (False, 0.3)])
+def test_wedge_and_alpha_must_agree(juggler, wedge, alpha):
+    # guards: the second face is switched off by the Boolean `wedge` (it was a gap of 1e9 at
+    # alpha == 0); a wedge without an angle or an angle without a wedge is refused in one sentence
+    from cosim.fmu import FMUError
+    with pytest.raises(FMUError) as err:
+        juggler.initialize(parameters={"wedge": wedge, "alpha": alpha})
+    assert ("needs alpha > 0" if wedge else "needs wedge = true") in str(err.value)
+
+
+def test_flat_bar_second_face_never_acts(juggler):
+    # guards: with wedge = false face2 does not exist for the kernel: a ball dropped on the bar
+    # (the faces coincide geometrically) bounces on face1 alone, and face2 reports its geometry
+    # (the same gap as face1) without ever closing or being struck
+    juggler.initialize(parameters={"x0": 0.2, "y0": 1.0, "e": 0.8})
+    r = simulate_plant(juggler, 2.0, 0.01)
+    struck = [c for t, _, kind, c in r.events if kind == "impact"]
+    assert len(struck) >= 3 and set(struck) == {"face1"}
+    np.testing.assert_array_equal(r["gap_face2"], r["gap_face1"])
+    assert np.all(r["closed_face2"] == 0)

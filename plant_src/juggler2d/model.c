@@ -30,10 +30,17 @@ void plant_gaps(const double *p, const double *q, const double *v, double *f, do
         Wj[3] = locked ? 0.0 : -c;
         Wdot_v[j] = -2.0 * w * (dvy * s + v[0] * c) + w * w * (q[0] * s - dy * c);
     }
-    if (p[V_alpha] == 0.0) {
-        /* a flat bar: the second face is the first one; it is switched off (a far gap, no normal) */
-        f[1] = 1e9;
-        for (int k = 0; k < 4; k++) W[4 + k] = 0.0;
-        Wdot_v[1] = 0.0;
+}
+
+/* a wedge of two faces needs an angle between them; a flat bar has one face */
+int plant_check(const double *p, Message *err) {
+    if (PAR_BOOL(p, wedge) && !(p[V_alpha] > 0.0)) {
+        message_set(err, "wedge = true needs alpha > 0 (alpha = %g): two faces at theta +- 0 would be one; set wedge = false for a flat bar", p[V_alpha]);
+        return 1;
     }
+    if (!PAR_BOOL(p, wedge) && p[V_alpha] != 0.0) {
+        message_set(err, "alpha = %g needs wedge = true (a flat bar has alpha = 0)", p[V_alpha]);
+        return 1;
+    }
+    return 0;
 }
