@@ -154,3 +154,6 @@ def test_the_strict_flags_are_in_force(tmp_path):
     with pytest.raises(BuildError) as err:
         build_model(src, tmp_path / "strict", build_root=tmp_path / "build-strict", extra_flags=STRICT_FLAGS)
     assert "BouncingBall" in str(err.value) and "model.c" in str(err.value) and "pedantic" in str(err.value)
+    # the set: -O3 (its flow analysis found the uninitialised stages) on top of CFLAGS
+    from cosim.build import CFLAGS
+    assert set(STRICT_FLAGS) == {"-O3", "-Wpedantic"} and {"-Wall", "-Wextra", "-Werror"} <= set(CFLAGS)

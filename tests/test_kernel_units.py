@@ -24,7 +24,10 @@ from cosim.contract import KERNEL_PARAMETERS
 from cosim.master import simulate_plant
 
 KERNEL = {name: value for name, value, *_ in KERNEL_PARAMETERS}
-EXACT_SCALES = [2.0 ** 10, 2.0 ** -10]
+# far scales too: at 2^+-10 no velocity or force of the runs comes near an absolute threshold of
+# the kernel (a mutation making vel_tol or the multiplier monitor absolute passes there and fails
+# at 2^-20 and beyond)
+EXACT_SCALES = [2.0 ** 10, 2.0 ** -10, 2.0 ** 30, 2.0 ** -30, 2.0 ** 40, 2.0 ** -40]
 DECIMAL_SCALES = [1e3, 1e-3]
 
 
@@ -55,7 +58,7 @@ def run(open_fmu, name, params, stop):
     fmu.initialize(parameters=params)
     r = simulate_plant(fmu, stop, 0.01)
     events = [(e.t, str(e.kind), e.contact) for e in r.events if e.kind != "start"]
-    return events, {n: r[n][-1] for n in PLANTS[name][2]}
+    return events, {n: np.array(r[n]) for n in PLANTS[name][2]}
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +70,7 @@ def unscaled(fmus):
             fmu.initialize(parameters=params(1.0))
             r = simulate_plant(fmu, stop, 0.01)
             out[name] = ([(e.t, str(e.kind), e.contact) for e in r.events if e.kind != "start"],
-                         {n: r[n][-1] for n in PLANTS[name][2]})
+                         {n: np.array(r[n]) for n in PLANTS[name][2]})
     return out
 
 
@@ -82,7 +85,7 @@ def test_the_unscaled_runs_are_worth_comparing(unscaled):
     kinds = [(k, c) for _, k, c in arm]
     assert kinds.count(("impact", "ground")) >= 10 and kinds.count(("impact", "wall")) >= 10
     assert ("contact closed", "ground") in kinds and ("contact closed", "wall") in kinds
-    assert final["lambda"] > 0 and final["lambda_wall"] > 0
+    assert final["lambda"][-1] > 0 and final["lambda_wall"][-1] > 0
 
 
 @pytest.mark.parametrize("s", EXACT_SCALES)
@@ -96,8 +99,8 @@ def test_power_of_two_units_give_the_same_run_bit_for_bit(open_fmu, unscaled, na
     events, final = run(open_fmu, name, params(s), stop)
     ref_events, ref_final = unscaled[name]
     assert events == ref_events
-    for n, p in powers.items():
-        assert final[n] / s ** p == ref_final[n], n
+    for n, p in powers.items():          # the whole sampled trajectory, not only its rest state
+        assert np.array_equal(final[n] / s ** p, ref_final[n]), n
 
 
 @pytest.mark.parametrize("s", DECIMAL_SCALES)
@@ -117,8 +120,12 @@ def test_decimal_units_give_the_same_event_times(open_fmu, unscaled, name, s):
         assert dt.max() <= 1e-12, dt.max()
     else:
         assert dt.max() <= 5e-11 and dt[:15].max() <= 2e-13, (dt.max(), dt[:15].max())
+    # the whole sampled trajectories (measured: 2.4e-13 ball, 1.2e-11 arm, relative to their range)
     for n, p in powers.items():
-        assert abs(final[n] / s ** p - ref_final[n]) <= 1e-9 * (1.0 + abs(ref_final[n])), n
+        ref = ref_final[n]
+        assert len(final[n]) == len(ref), n
+        err = np.max(np.abs(final[n] / s ** p - ref)) / (1.0 + np.max(np.abs(ref)))
+        assert err <= 1e-10, (n, err)
 
 
 def test_a_length_threshold_left_unscaled_changes_the_run(open_fmu, unscaled):

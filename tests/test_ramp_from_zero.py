@@ -194,7 +194,7 @@ def test_bouncing_ball_resting_on_the_floor(open_fmu, g, slope):
     h_exact = np.where(pressed, 0.0, slope * np.clip(t - t_l, 0.0, None) ** 3 / (6 * m))
     lam_exact = np.where(pressed, m * g - slope * t, 0.0)
     for name, exact in (("h", h_exact), ("lambda", lam_exact)):
-        ok, err = close_to(r[name][1:], exact[1:], 1e-12)
+        ok, err = close_to(r[name][1:], exact[1:], 1e-14)       # 7e-16 measured
         assert ok, f"{name} off the closed form by {err:.3g}"
     away = np.abs(t - t_l) > 1e-9
     assert np.all(r["in_contact"][1:][away[1:]] == pressed[1:][away[1:]])
@@ -217,7 +217,7 @@ def test_backlash_pair_from_the_left_face(open_fmu, slope):
     t, r = ramp(fmu, "F", slope, ["q1", "q2", "v1", "v2", "lambda_left", "closed_left", "gap_left",
                                   "gap_right", "impacts", "t_step_event", "step_start_closings"])
     p = m1 * r["v1"] + m2 * r["v2"]
-    ok, err = close_to(p, slope * t ** 2 / 2, 1e-12)
+    ok, err = close_to(p, slope * t ** 2 / 2, 1e-14)               # 5.6e-16 measured
     assert ok, f"momentum off the impulse of F by {err:.3g}"
     assert np.min(r["gap_left"]) >= -1e-12 and np.min(r["gap_right"]) >= -1e-12
     if slope > 0:
@@ -289,11 +289,11 @@ def test_circle_billiard_radial_ramp_from_the_rim(open_fmu, slope):
     x, v, impacts = billiard_radial_reference(slope, t)
     assert r["impacts"][-1] == len(impacts)
     for name, exact in (("x", x), ("vx", v)):
-        ok, err = close_to(r[name], exact, 1e-10)
+        ok, err = close_to(r[name], exact, 1e-12)               # 1.8e-13 measured
         assert ok, f"{name} off the reference by {err:.3g}"
     # the first impact inside each step that had one (t_step_event) against the reference's
     for k in np.flatnonzero(np.diff(r["impacts"]) > 0) + 1:
-        assert abs(r["t_step_event"][k] - impacts[int(r["impacts"][k - 1])]) < 1e-11
+        assert abs(r["t_step_event"][k] - impacts[int(r["impacts"][k - 1])]) < 1e-13   # 2.3e-15 measured
 
 
 @pytest.mark.parametrize("slope", BOTH_SIGNS)
@@ -445,12 +445,12 @@ def test_ramp_from_rest_on_contact_balances_energy_against_the_input_work(open_f
         else:
             power = lambda x, v=works_on: x[v]      # noqa: E731
         rel, frac, ends = energy_balance(fmu, inp, slope, STATE[plant], energy, power)
-        assert rel <= 1e-9, f"{case}, slope {slope}: energy off the input's work by {rel:.3g} (relative)"
+        assert rel <= 1e-10, f"{case}, slope {slope}: energy off the input's work by {rel:.3g} (relative)"
         assert frac >= 0.5, f"{case}, slope {slope}: only {frac:.0%} of the segments free of events"
         for gap in (g for g in STATE[plant] if g.startswith("gap_")):
             if plant == "TwoLinkArm" and gap == "gap_wall" and not start.get("wall"):
                 continue
-            assert np.min(ends[gap]) >= -1e-10, f"{case}, slope {slope}: {gap} = {np.min(ends[gap]):.3g}"
+            assert np.min(ends[gap]) >= -1e-12, f"{case}, slope {slope}: {gap} = {np.min(ends[gap]):.3g}"
         if plant == "Kangaroo":          # frictionless ground, impacts leave x' alone
             assert np.all(ends["x"] == 0.0) and np.all(ends["vx"] == 0.0)
         if plant == "Juggler2D" and start.get("lock_Y", True):

@@ -251,10 +251,12 @@ def test_a_finer_grid_costs_at_most_twice_the_steps_of_one_doStep(counter_ball, 
     for h in steps:
         n = round(T / h)
         c, _ = counted_grid(counter_ball, n, T)
-        assert c["accepted"] <= 2 * one["accepted"], (h, c, one)
-        assert c["trials"] <= 2 * one["trials"], (h, c, one)
+        # the issue's target is 2x; what is reached is the same steps as one doStep (the step
+        # sequence no longer depends on the grid), so that is asserted, with 2 steps of slack
+        assert c["accepted"] <= 2 * one["accepted"] and c["accepted"] <= one["accepted"] + 2, (h, c, one)
+        assert c["trials"] <= one["trials"] + 2, (h, c, one)
         assert c["replayed"] == 0
-        assert c["served"] >= n - 2 * c["accepted"] - 60, (h, c)     # all but the points at steps' ends and events
+        assert c["served"] >= n - 10, (h, c)     # all but the points at a step's end or an event (5 measured)
 
 
 @pytest.mark.parametrize("h", [1.0, 0.1])
@@ -270,8 +272,9 @@ def test_rollbacks_of_the_master_cost_no_right_hand_sides(counter_ball, h):
         c = counters(fmu)
         final = state(fmu)
     assert r.rollbacks >= 52 and r["impacts"][-1] == 52
-    assert c["rhs"] <= 1.5 * plain["rhs"], (c, plain)
-    assert c["trials"] <= 1.5 * plain["trials"], (c, plain)
+    assert c["rhs"] <= 1.5 * plain["rhs"], (c, plain)            # the issue's target
+    assert c["rhs"] <= plain["rhs"] + 15, (c, plain)             # reached: at most 12 more
+    assert c["trials"] <= plain["trials"] + 2, (c, plain)
     assert c["replayed"] >= r.rollbacks
     # and the master's run ends where plain stepping does
     assert final[STATE.index("impacts")] == plain_state[STATE.index("impacts")]
