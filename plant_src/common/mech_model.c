@@ -95,6 +95,79 @@ static int start_is(const Start *p, const MechState *m, double t, const double *
     return p->valid && p->t == t && !memcmp(p->y, y, sizeof p->y) && !memcmp(p->closed, m->closed, sizeof p->closed);
 }
 
+/* Goes on along the pending step, from t towards t_end: to an event located on it, to its end, or
+ * to the point t_end inside it. */
+static int go_on_pending(Kernel *k, double t_end, double *t, Message *err) {
+    FmuState *s = k->s;
+    MechState *m = &s->model;
+    const Step *st = &m->pending;
+    double te = m->pending_event, y[NY];
+    /* an event on it, up to the point or within rounding after it (a host that steps to an event
+     * time it read lands within an ulp of the located root) */
+    if (te <= st->t0 + st->h && te <= t_end + T_ROUND * (1.0 + fabs(t_end))) {
+        m->has_pending = 0;
+        *t = te;
+        dense(st, te, y);
+        return arrive(k, y, te, err) && check_loop(s, te, err) && settle(k, te, m->pending_gap, err);
+    }
+    if (m->pending_end <= t_end) {                                   /* its end */
+        m->has_pending = 0;
+        *t = m->pending_end;
+        if (!arrive(k, st->y1, *t, err)) return 0;
+        return !(m->pending_stop || *t == t_end) || (check_loop(s, *t, err) && settle(k, *t, -1, err));
+    }
+    /* the point inside it, not settled: the step's event functions were watched up to its end,
+     * so nothing happens here that was not located (settling would make the record depend on the
+     * grid, at marginal multipliers) */
+    COUNT(k, CNT_SERVED);
+    *t = t_end;
+    dense(st, t_end, y);
+    return arrive(k, y, t_end, err);
+}
+
+/* One trial step of size h from (t, y): replayed from the record, or computed (its first stage
+ * from `start` when that is the same point) with the earliest event on it when accepted. Returns
+ * the scaled error norm (<= 1 accepts), -1 if the mechanics failed. */
+static double trial(Kernel *k, double t, double h, const double *y, const InputFunctions *inputs, Start *start,
+                    Step *st, double *te, int *gap_j) {
+    MechState *m = &k->s->model;
+    const ReplaySlot *rec = replay_find(k->w, t, h, y, m->closed, inputs);
+    if (rec) {
+        COUNT(k, CNT_REPLAYED);
+        *st = rec->st;
+        *te = rec->event;
+        *gap_j = rec->gap;
+        return rec->err;
+    }
+    double k0[NY], e = -1.0;
+    *te = INFINITY;
+    *gap_j = -1;
+    if (!start_is(start, m, t, y)) {
+        start->valid = rhs(k, t, y, k0, &start->ev);
+        start->t = t;
+        memcpy(start->y, y, sizeof start->y);
+        memcpy(start->closed, m->closed, sizeof start->closed);
+    }
+    Eval last;
+    if (start->valid) {
+        memcpy(k0, y + NQ, NQ * sizeof(double));
+        memcpy(k0 + NQ, start->ev.a, NQ * sizeof(double));
+        e = dopri_trial(k, t, h, y, k0, st, &last);
+    }
+    int accepted = e >= 0.0 && e <= 1.0;
+    if (accepted) *te = find_event(k, st, &start->ev, gap_j);
+    replay_store(k->w, t, h, y, m->closed, inputs, e, accepted ? st : NULL, *te, *gap_j);
+    if (accepted) {
+        /* the last stage was evaluated at the step's end: the next trial's first */
+        start->valid = last.ok;
+        start->t = st->t0 + st->h;
+        memcpy(start->y, st->y1, sizeof start->y);
+        memcpy(start->closed, m->closed, sizeof start->closed);
+        start->ev = last;
+    }
+    return e;
+}
+
 int model_do_step(FmuState *s, ModelWork *w, double t_end, Message *err) {
     Kernel k = {s, w};
     MechState *m = &s->model;
@@ -117,29 +190,7 @@ int model_do_step(FmuState *s, ModelWork *w, double t_end, Message *err) {
     Start start = {0};
     while (t < t_end) {
         if (m->has_pending) {
-            const Step *st = &m->pending;
-            double te = m->pending_event;
-            /* an event on it, up to the point or within rounding after it (a host that steps to
-             * an event time it read lands within an ulp of the located root) */
-            if (te <= st->t0 + st->h && te <= t_end + T_ROUND * (1.0 + fabs(t_end))) {
-                m->has_pending = 0;
-                dense(st, te, y);
-                if (!arrive(&k, y, te, err) || !check_loop(s, te, err) || !settle(&k, te, m->pending_gap, err)) return 0;
-                t = te;
-            } else if (m->pending_end <= t_end) {                    /* its end */
-                m->has_pending = 0;
-                t = m->pending_end;
-                if (!arrive(&k, st->y1, t, err)) return 0;
-                if ((m->pending_stop || t == t_end) && (!check_loop(s, t, err) || !settle(&k, t, -1, err))) return 0;
-            } else {                                                 /* the point inside it */
-                /* not settled: the step's event functions were watched up to its end, so nothing
-                 * happens here that was not located (settling would make the record depend on the
-                 * grid, at marginal multipliers) */
-                COUNT(&k, CNT_SERVED);
-                dense(st, t_end, y);
-                if (!arrive(&k, y, t_end, err)) return 0;
-                t = t_end;
-            }
+            if (!go_on_pending(&k, t_end, &t, err)) return 0;
             continue;
         }
         /* a step reaches past the point up to the experiment's end (as far as a single doStep
@@ -154,45 +205,9 @@ int model_do_step(FmuState *s, ModelWork *w, double t_end, Message *err) {
         memcpy(y, m->q, sizeof m->q);
         memcpy(y + NQ, m->v, sizeof m->v);
         Step st;
-        double e, te = INFINITY;
-        int gap_j = -1;
-        const ReplaySlot *rec = replay_find(w, t, h, y, m->closed, &inputs);
-        if (rec) {
-            COUNT(&k, CNT_REPLAYED);
-            e = rec->err;
-            st = rec->st;
-            te = rec->event;
-            gap_j = rec->gap;
-        } else {
-            double k0[NY];
-            if (!start_is(&start, m, t, y)) {
-                start.valid = 0;
-                if (rhs(&k, t, y, k0, &start.ev)) {
-                    start.valid = 1;
-                    start.t = t;
-                    memcpy(start.y, y, sizeof y);
-                    memcpy(start.closed, m->closed, sizeof start.closed);
-                }
-            }
-            Eval last;
-            if (start.valid) {
-                memcpy(k0, y + NQ, NQ * sizeof(double));
-                memcpy(k0 + NQ, start.ev.a, NQ * sizeof(double));
-                e = dopri_trial(&k, t, h, y, k0, &st, &last);
-            } else {
-                e = -1.0;
-            }
-            if (e >= 0.0 && e <= 1.0) te = find_event(&k, &st, &start.ev, &gap_j);
-            replay_store(w, t, h, y, m->closed, &inputs, e, e >= 0.0 && e <= 1.0 ? &st : NULL, te, gap_j);
-            if (e >= 0.0 && e <= 1.0) {
-                /* the last stage was evaluated at the step's end: the next trial's first */
-                start.valid = last.ok;
-                start.t = st.t0 + st.h;
-                memcpy(start.y, st.y1, sizeof start.y);
-                memcpy(start.closed, m->closed, sizeof start.closed);
-                start.ev = last;
-            }
-        }
+        double te;
+        int gap_j;
+        double e = trial(&k, t, h, y, &inputs, &start, &st, &te, &gap_j);
         if (!(e >= 0.0) || !isfinite(e)) {
             if (t_stop > t_end && t + h > t_end) {
                 /* a step past the communication point failed: stay inside it */
@@ -235,6 +250,7 @@ int model_do_step(FmuState *s, ModelWork *w, double t_end, Message *err) {
     m->served_time = t_end;
     return 1;
 }
+
 int model_initialize(FmuState *s, Message *err) {
     MechState *m = &s->model;
     Kernel k = {s, NULL};
