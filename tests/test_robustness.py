@@ -182,3 +182,34 @@ def test_a_second_run_from_the_state_left_logs_no_stale_impact(ball):
     ball.set_input_derivative("F", 1, 20.0)
     r = simulate_plant(ball, 4.0, 0.01)
     assert [k for _, _, k, _ in r.events] == ["detachment"]
+
+
+# ---------------------------------------------------------------- no doStep runs without bound
+
+def _simulate(*args, timeout=60):
+    """`cosim simulate` in a subprocess: a hang fails the test by its timeout instead of the suite."""
+    import subprocess
+    import sys
+    return subprocess.run([sys.executable, "-m", "cosim", "simulate", *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def test_a_locked_pivot_refuses_a_start_velocity():
+    # guards: Juggler2D with lock_Y = true and VY0 = 2 hung in fmi2DoStep at t = 0.35 s (the locked
+    # pivot drifted while its Jacobian said it did not move); now refused at initialization
+    r = _simulate("Juggler2D", "--set", "VY0=2", "--stop", "1")
+    assert r.returncode == 2 and "VY0 = 2 must be 0" in r.stderr and "Traceback" not in r.stderr
+    free = _simulate("Juggler2D", "--set", "lock_Y=0", "--set", "VY0=2", "--stop", "1")
+    assert free.returncode == 0, free.stderr
+
+
+@pytest.mark.parametrize("theta10", ["1e300", "-1e300"])
+def test_an_event_loop_gaining_rounding_per_pass_ends_with_a_message(theta10):
+    # guards: Kangaroo with theta10 = +-1e300 livelocked: each pass of its event loop gained ~4e-16 s,
+    # and the guard counted only events at exactly the same time. Now 50 events within 256 ulps
+    # end the step with fmi2Error, a sentence naming the time, the contact and the inputs
+    r = _simulate("Kangaroo", "--set", f"theta10={theta10}", "--stop", "1")
+    assert r.returncode == 1, (r.returncode, r.stderr)
+    line = r.stderr.strip().splitlines()[-1]
+    assert "without progress in time" in line and "contact 'ground'" in line and "inputs there: u = 0" in line
+    assert "Traceback" not in r.stderr

@@ -61,6 +61,7 @@
 #define EVENT_STEP_RATIO 4  /* past the point, the step after an event <= this x the time to it */
 #define SAMPLES 4          /* points per step at which the event functions are sampled */
 #define MAX_LOOP 50        /* events at one instant before the kernel gives up */
+#define LOOP_WINDOW 256    /* ... one instant: within this many ulps of time (1 + |t|) */
 
 /* The kernel at work: the instance's state and its work area (NULL where nothing is counted or
  * replayed, as for outputs). */

@@ -48,11 +48,21 @@ static void append_inputs(const FmuState *s, double t, Message *err) {
 #endif
 }
 
+/* A run of events that makes no progress in time: MAX_LOOP of them within LOOP_WINDOW ulps of the
+ * first (a loop that gains a rounding error per pass never repeats a time exactly). */
 static int check_loop(FmuState *s, double t, Message *err) {
     MechState *m = &s->model;
-    if (t == m->t_loop) {
+    if (fabs(t - m->t_loop) <= LOOP_WINDOW * DBL_EPSILON * (1.0 + fabs(t))) {
         if (++m->n_loop > MAX_LOOP) {
-            message_set(err, "%d events at t = %.17g s without progress in time (chattering between contact modes)", MAX_LOOP, t);
+            message_set(err, "%d events within %.3g s of t = %.17g s without progress in time (chattering between contact modes) at",
+                        MAX_LOOP, t - m->t_loop, m->t_loop);
+            for (int j = 0, first = 1; j < NC; j++)
+                for (int c = 0; c < N_EVENT_KINDS; c++)
+                    if (m->last_contacts[c] >> j & 1u) {
+                        message_append(err, "%s contact '%s'", first ? "" : ",", CONTACT_NAMES[j]);
+                        first = 0;
+                        break;
+                    }
             append_inputs(s, t, err);
             return 0;
         }

@@ -32,8 +32,13 @@ void plant_gaps(const double *p, const double *q, const double *v, double *f, do
     }
 }
 
-/* a wedge of two faces needs an angle between them; a flat bar has one face */
+/* a wedge of two faces needs an angle between them; a flat bar has one face; a locked pivot
+ * does not move */
 int plant_check(const double *p, Message *err) {
+    if (PAR_BOOL(p, lock_Y) && p[V_VY0] != 0.0) {
+        message_set(err, "lock_Y = true holds the pivot height Y fixed: its start velocity VY0 = %g must be 0 (or set lock_Y = false)", p[V_VY0]);
+        return 1;
+    }
     if (PAR_BOOL(p, wedge) && !(p[V_alpha] > 0.0)) {
         message_set(err, "wedge = true needs alpha > 0 (alpha = %g): two faces at theta +- 0 would be one; set wedge = false for a flat bar", p[V_alpha]);
         return 1;
