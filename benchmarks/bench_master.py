@@ -160,10 +160,7 @@ def baseline_section(commit: str, repeat: int) -> None:
                     return float(out[0]), int(out[1]), int(out[2])
                 return run
             runs = {commit: runner(tree), "this tree": runner(ROOT)}
-            res = {name: [] for name in runs}
-            for _ in range(repeat):
-                for name, fn in runs.items():
-                    res[name].append(fn())
+            res = {name: outs for name, (_, outs) in interleaved(runs, repeat).items()}
     except BaselineUnavailable as err:
         print(f"\n3. baseline {commit}: not available here ({err})")
         return

@@ -318,11 +318,10 @@ def ball_scipy(rtol: float, samples: float | None = None) -> Run:
         return y[0]
     floor.terminal, floor.direction = True, -1
 
-    t, y, impacts, out, nfev = 0.0, [BALL["h0"], BALL["v0"]], [], [], 0
+    t, y, impacts, nfev = 0.0, [BALL["h0"], BALL["v0"]], [], 0
     while t < BALL_STOP:
         t_eval = grid_in(t, BALL_STOP, samples) if samples else None
         sol = solve_ivp(rhs, (t, BALL_STOP), y, rtol=rtol, atol=1e-2 * rtol, events=floor, t_eval=t_eval)
-        out.append(sol.y)
         nfev += sol.nfev
         if sol.status != 1:              # reached the stop time in flight
             return Run(np.array(impacts), len(impacts), impacts[-1] if impacts else math.nan,
@@ -379,11 +378,10 @@ def billiard_scipy(rtol: float, samples: float | None = None, n: int = 1000) -> 
 
     t, nfev = 0.0, 0
     y = np.array([BILLIARD["x0"], BILLIARD["y0"], BILLIARD["vx0"], BILLIARD["vy0"]])
-    impacts, out = np.empty(n), []
+    impacts = np.empty(n)
     for k in range(n):
         t_eval = grid_in(t, t + 10.0, samples) if samples else None
         sol = solve_ivp(rhs, (t, t + 10.0), y, rtol=rtol, atol=1e-2 * rtol, events=circle, t_eval=t_eval)
-        out.append(sol.y)
         nfev += sol.nfev
         if sol.status != 1:
             raise RuntimeError(f"scipy billiard: no impact within 10 s after t = {t}")
@@ -466,12 +464,11 @@ def arm_scipy(rtol: float, samples: float | None = None, method: str = "RK45", a
     """solve_ivp with a terminal event on the end effector's height, Newton's law, restart."""
     e, l1, l2 = ARM["en"], ARM["l1"], ARM["l2"]
     t, y = 0.0, np.array([ARM["theta10"], ARM["theta20"], ARM["omega10"], ARM["omega20"]])
-    impacts, out, nfev = [], [], 0
+    impacts, nfev = [], 0
     while True:
         t_eval = grid_in(t, ARM_STOP, samples) if samples else None
         sol = solve_ivp(arm_rhs, (t, ARM_STOP), y, method=method, rtol=rtol, atol=1e-2 * rtol if atol is None else atol,
                         events=arm_gap, t_eval=t_eval)
-        out.append(sol.y)
         nfev += sol.nfev
         if sol.status != 1:
             y = sol.y[:, -1]

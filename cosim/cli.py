@@ -16,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-from .build import FMU_DIR, ROOT, BuildError, build_all, find_fmu
+from .build import COUNTER_FLAGS, FMU_DIR, ROOT, BuildError, build_all, find_fmu
 from .fmu import FMU, FMUError
 from .errors import ConfigError, SimulationError
 from .scenario import Scenario, ScenarioError
@@ -180,7 +180,6 @@ def cmd_regress(args) -> int:
 
 def cmd_build(args) -> int:
     roots = [Path(d) for d in args.dirs] or None
-    from .build import COUNTER_FLAGS
     build_all(roots, out_dir=Path(args.out) if args.out else None, force=args.force,
               extra_flags=COUNTER_FLAGS if args.counters else ())
     return 0

@@ -141,6 +141,7 @@ class FMUComponent(Component):
         self.indicators = dict(indicators or {})      # output name -> direction (-1, +1, 0)
         for name_ in self.indicators:
             fmu.variable(name_)
+        self._ind_names, self._ind_directions = list(self.indicators), list(self.indicators.values())
         self.indicator_tol = indicator_tol
         self._feedthrough = _fmu_feedthrough(md)
         self._vr = {v.name: v.valueReference for v in md.modelVariables}
@@ -245,7 +246,7 @@ class FMUComponent(Component):
     def _direct_reader(self, names: list[str]):
         """One FMI call per variable type, into buffers allocated once."""
         calls = []
-        for type_, ctype in (("Real", fmi2Real), ("Integer", fmi2Integer), ("Boolean", fmi2Boolean)):
+        for type_, ctype in zip(TYPE_ORDER, (fmi2Real, fmi2Integer, fmi2Boolean)):
             pos = [i for i, n in enumerate(names) if self._types[n] == type_]
             if pos:
                 vrs = (fmi2ValueReference * len(pos))(*[self._vr[names[i]] for i in pos])
@@ -269,7 +270,7 @@ class FMUComponent(Component):
     def output_derivative(self, name: str) -> float | None:
         if not self.provides_derivatives or self._types[name] != "Real":
             return None
-        return self.fmu._call(self.fmu.slave.getRealOutputDerivatives, [self._vr[name]], [1])[0]
+        return self.fmu.output_derivative(name)
 
     # -- stepping
     def _do_step(self, t: float, h: float) -> None:
@@ -308,11 +309,11 @@ class FMUComponent(Component):
         try:
             self._do_step(t, h)
             after = self._ind_before = self._indicator_values()
-            directions = list(self.indicators.values())
+            directions = self._ind_directions
             crossed = [i for i, d in enumerate(directions) if _crosses(before[i], after[i], d)]
             if not crossed:
                 return QUIET
-            names = list(self.indicators)
+            names = self._ind_names
             # not located, or a step the master took to the crossing it was given: at the step's end
             if not self.locating or abs(t + h - self._crossing_at) <= self.indicator_tol:
                 return StepReport(later=tuple(Event(t + h, self.name, EventKind.CROSSING, names[i]) for i in crossed))
@@ -337,7 +338,7 @@ class FMUComponent(Component):
                 self.free_state(saved)
 
     def _indicator_values(self) -> list[float]:
-        return self.reader(list(self.indicators))()
+        return self.reader(self._ind_names)()
 
     def get_state(self, reuse: "_FMUState | None" = None) -> "_FMUState":
         """An owned snapshot: fmi2GetFMUstate into `reuse`, a buffer of the pool, or a new one."""

@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .components import QUIET, TYPE_ORDER, Component, StepReport
+from .components import QUIET, Component, StepReport
 from .contract import IMPACT_COUNT, LAST_TIME, PRE_SUFFIX, Event, EventKind
 from .errors import ConfigError, SimulationError
 
@@ -73,11 +73,16 @@ class Result:
         n = self[f"{prefix}impacts"]
         return self.time[1:][np.diff(n) > 0]
 
+    def event_times(self, component: str, kind: str = EventKind.IMPACT) -> list[float]:
+        """The instants of the logged events of that kind and component, sorted (one per instant:
+        two contacts struck at once are one)."""
+        return sorted({e.t for e in self.events if e.component == component and e.kind == kind})
+
     def at_events(self, component: str, kind: str = EventKind.IMPACT) -> list[tuple[float, int]]:
         """(time, row of the post-event sample) of each logged event of that kind and component
         (one per instant: two contacts struck at once are one row)."""
         out = []
-        for t in sorted({e.t for e in self.events if e.component == component and e.kind == kind}):
+        for t in self.event_times(component, kind):
             rows = np.flatnonzero(np.abs(self.time - t) <= 1e-9 * max(1.0, abs(t)))
             if len(rows):
                 out.append((t, int(rows[-1])))
@@ -164,7 +169,7 @@ class Master:
         for c in connections:     # the record shows what acted: both ends of every connection
             self.record += [ref for ref in (c.source, c.target) if ref not in self.record]
         reads = {name: [] for name in components}
-        for ref in self.record + [c.source for c in connections]:
+        for ref in self.record:        # every connection's source is in it
             comp, var = _split(ref, "record")
             if comp in reads:
                 reads[comp].append(var)
@@ -226,10 +231,6 @@ class Master:
         recorders, start = [], 0
         for comp, (names, pos) in groups.items():
             c = self.components[comp]
-            # grouped by type, one FMI call each
-            port = {**c.inputs, **c.outputs}
-            names, pos = zip(*sorted(zip(names, pos), key=lambda x: TYPE_ORDER.index(port[x[0]].type)))
-            names, pos = list(names), list(pos)
             pre = [n + PRE_SUFFIX if n + PRE_SUFFIX in c.outputs else n for n in names]
             recorders.append(_Recorder(c, pos, start, start + len(pos), c.reader(names), c.reader(pre), c.held_outputs))
             start += len(pos)
@@ -379,7 +380,7 @@ class Master:
         end of an accumulation (contact closed) and a detachment."""
         t_ev = math.inf
         for c, r in zip(self.components.values(), reports):
-            if r is QUIET or c.name not in self.locate:
+            if r is QUIET or not c.locating:
                 continue
             for e in r.later:
                 if e.t >= min(t_cut, t_ev):

@@ -448,8 +448,7 @@ def _evaluate(path, i, ch, result: Result) -> CheckResult:
         return CheckResult(name, ok, ", ".join(parts) + f" over {m.sum()} samples")
     if kind == "impact_times":
         comp = ch["component"]
-        # one impact per instant, however many contacts it struck
-        times = np.array(sorted({e.t for e in result.events if e.component == comp and e.kind == EventKind.IMPACT}))
+        times = np.array(result.event_times(comp, EventKind.IMPACT))   # one per instant
         k0 = int(ch.get("from_impact", 1)) - 1
         sel = times[k0:]
         ok, parts = True, [f"{len(times)} impacts"]

@@ -37,7 +37,7 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .contract import (KERNEL_PARAMETERS, MAX_CONTACTS, PRE_SUFFIX, STEP_OUTPUTS, TIME_EVENT_OUTPUT,
+from .contract import (KERNEL_PARAMETERS, MAX_CONTACTS, PRE_SUFFIX, PREFIX, STEP_OUTPUTS, TIME_EVENT_OUTPUT,
                        c_header, contact_mask_outputs)
 from .errors import read_toml
 
@@ -288,8 +288,6 @@ def _number(spec: Spec, variables: list[Variable], path: Path) -> Spec:
     return spec
 
 
-# the prefix of each type's index macros in model_spec.h (V_x: r[V_x], Z_x: z[Z_x], B_x: b[B_x])
-PREFIX = {"Real": "V_", "Integer": "Z_", "Boolean": "B_"}
 # names model.h declares that an index macro could take (its enums of variabilities, types, ...)
 MODEL_H_NAMES = {"T_REAL", "T_INTEGER", "T_BOOLEAN", "C_PARAMETER", "C_INPUT", "C_OUTPUT", "C_LOCAL", "V_FIXED",
                  "V_TUNABLE", "V_DISCRETE", "V_CONTINUOUS", "F_POSITIVE", "F_HAS_MIN", "F_HAS_MAX"}

@@ -1,4 +1,6 @@
 """Shared fixtures: every FMU is built once per session (the build skips what is up to date)."""
+import subprocess
+import sys
 import textwrap
 from pathlib import Path
 
@@ -30,6 +32,12 @@ def open_fmu(fmus):
     yield _open
     for fmu in opened:
         fmu.close()
+
+
+def cli(*args, timeout=None):
+    """`python -m cosim ARGS` in a subprocess from the repo root (a hang fails by the timeout)."""
+    return subprocess.run([sys.executable, "-m", "cosim", *args], capture_output=True, text=True, cwd=ROOT,
+                          timeout=timeout)
 
 
 def write_scenario(tmp_path, text, **kw):

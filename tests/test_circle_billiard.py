@@ -94,7 +94,7 @@ def test_accumulation_while_sliding_then_persistent_contact_on_the_circle(billia
     energy = 0.5 * (vx ** 2 + vy ** 2) - x
     # the points are served from the dense output of the integrator's steps (order 4, its error of
     # the order of rtol = 1e-10), not from step ends (3e-10 measured; 1e-11 when every point was one)
-    assert np.ptp(energy) < 1e-9
+    assert np.ptp(energy) < 5e-10
     np.testing.assert_allclose(r["lambda_circle"][after], x + vx ** 2 + vy ** 2, atol=1e-9)
     assert np.ptp(y) > 0.5                                   # it really slides, far along the circle
     assert not any(t > closed[0] for t, *_ in r.events)

@@ -143,7 +143,8 @@ def test_polynomial_input_is_applied_exactly(open_fmu, order):
     m, h0 = 2.0, 50.0
     coeffs = [30.0, 4.0, -3.0, 1.5][: order + 1]
     ball = open_fmu("BouncingBall")
-    ball.initialize(parameters={"m": m, "h0": h0, "e": 0.5}, stop_time=2.0)
+    # orders 1, 2 are read at a served point (exact up to degree 4); order 3 at a step end
+    ball.initialize(parameters={"m": m, "h0": h0, "e": 0.5}, stop_time=2.0 if order == 3 else None)
     ball.set("F", coeffs[0])
     for k in range(1, order + 1):
         ball.set_input_derivative("F", k, coeffs[k])

@@ -88,6 +88,13 @@ def test_the_unscaled_runs_are_worth_comparing(unscaled):
     assert final["lambda"][-1] > 0 and final["lambda_wall"][-1] > 0
 
 
+def scaled_and_unscaled(open_fmu, unscaled, name, s):
+    """The run of `name` in units scaled by s, the unscaled run, and the powers of s of its values."""
+    params, stop, powers = PLANTS[name]
+    events, final = run(open_fmu, name, params(s), stop)
+    return events, final, *unscaled[name], powers
+
+
 @pytest.mark.parametrize("s", EXACT_SCALES)
 @pytest.mark.parametrize("name", list(PLANTS))
 def test_power_of_two_units_give_the_same_run_bit_for_bit(open_fmu, unscaled, name, s):
@@ -95,9 +102,7 @@ def test_power_of_two_units_give_the_same_run_bit_for_bit(open_fmu, unscaled, na
     # metres, newtons or metres per second): with s = 2^+-10 all arithmetic is exact, so the event
     # times and the final state (angles as they are, lengths / s, forces / s, energies / s^2) are
     # equal to the last bit
-    params, stop, powers = PLANTS[name]
-    events, final = run(open_fmu, name, params(s), stop)
-    ref_events, ref_final = unscaled[name]
+    events, final, ref_events, ref_final, powers = scaled_and_unscaled(open_fmu, unscaled, name, s)
     assert events == ref_events
     for n, p in powers.items():          # the whole sampled trajectory, not only its rest state
         assert np.array_equal(final[n] / s ** p, ref_final[n]), n
@@ -111,9 +116,7 @@ def test_decimal_units_give_the_same_event_times(open_fmu, unscaled, name, s):
     # steps round more) and to 5e-11 s for the arm (reached: 1.7e-11, what a change of one ulp in
     # l1 or g at s = 1 gives as well: its accumulations amplify the rounding of the scaled
     # parameters); the arm's first 15 events, before its first accumulation, to 2e-13 s (5.6e-14)
-    params, stop, powers = PLANTS[name]
-    events, final = run(open_fmu, name, params(s), stop)
-    ref_events, ref_final = unscaled[name]
+    events, final, ref_events, ref_final, powers = scaled_and_unscaled(open_fmu, unscaled, name, s)
     assert [(k, c) for _, k, c in events] == [(k, c) for _, k, c in ref_events]
     dt = np.abs(np.array([t for t, *_ in events]) - np.array([t for t, *_ in ref_events]))
     if name == "BouncingBall":

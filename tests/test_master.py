@@ -1,15 +1,13 @@
 """The master on small scenarios with closed forms: exact polynomial inputs, time events,
 foreign FMUs located by bracketing, evaluation order, and the errors of bad scenario files."""
 import shutil
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
 from cosim.build import ROOT
 from cosim.scenario import Scenario, ScenarioError
-from conftest import blocks_scenario, write_scenario
+from conftest import blocks_scenario, cli, write_scenario
 
 G = 9.81
 
@@ -262,10 +260,6 @@ def test_missing_or_broken_file_and_unknown_variant(tmp_path):
         Scenario(tmp_path / "broken.toml")
     with pytest.raises(ScenarioError, match="no variant 'nope' .variants: fmu"):
         Scenario(ROOT / "scenarios" / "billiard_pentagon.toml", variant="nope")
-
-
-def cli(*args):
-    return subprocess.run([sys.executable, "-m", "cosim", *args], capture_output=True, text=True, cwd=ROOT)
 
 
 def test_cli_run_check_and_errors(tmp_path, fmus):

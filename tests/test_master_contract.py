@@ -36,13 +36,14 @@ def test_indicator_crossing_and_time_events_in_one_run(open_fmu):
     # failed before this change: IndexError in FMUComponent.event_inside (master.py probes the coincidence after
     # a time event with {} as the indicator values before the probe step)
     h0, g, times = 1.0, 9.81, (0.123, 0.456, 0.789)
-    ball = FMUComponent("ball", open_fmu("CompliantBall"), {"h0": h0, "g": g}, indicators={"h": -1})
+    ball = FMUComponent("ball", open_fmu("CompliantBall"), {"h0": h0, "g": g}, indicators={"h": -1},
+                        indicator_tol=1e-10)
     master = Master({"ball": ball, "clock": BlockComponent("clock", Clock(times=times))}, [], 0.05,
                     record=["ball.h", "clock.n"])
     r = master.run(0.0, 0.8)
     crossings = [e for e in r.events if e.kind == EventKind.CROSSING]
     assert [(e.component, e.contact) for e in crossings] == [("ball", "h")]
-    assert abs(crossings[0].t - math.sqrt(2 * h0 / g)) <= ball.indicator_tol
+    assert abs(crossings[0].t - math.sqrt(2 * h0 / g)) <= 1e-10
     clock_events = [(e.t, e.contact) for e in r.events if e.component == "clock" and e.kind == EventKind.TIME]
     assert clock_events == [(t, None) for t in times]
     assert r["clock.n"][-1] == 3
@@ -59,6 +60,7 @@ def test_states_are_snapshots_the_caller_owns(open_fmu):
     at_01, s1 = read(), ball.get_state()
     ball.step(0.1, 0.2)
     at_03, s2 = read(), ball.get_state()
+    assert at_01 != at_03                      # the snapshots differ, so restoring one can fail
     ball.set_state(s1)
     assert read() == at_01
     ball.set_state(s2)

@@ -10,6 +10,7 @@ from fmpy.fmi2 import fmi2Discard, fmi2PendingStatus
 from cosim.fmu import FMUError
 from cosim.master import simulate_plant
 from cosim.spec import SpecError, load_spec
+from conftest import cli
 
 G = 9.81
 
@@ -186,12 +187,9 @@ def test_a_second_run_from_the_state_left_logs_no_stale_impact(ball):
 
 # ---------------------------------------------------------------- no doStep runs without bound
 
-def _simulate(*args, timeout=60):
+def _simulate(*args):
     """`cosim simulate` in a subprocess: a hang fails the test by its timeout instead of the suite."""
-    import subprocess
-    import sys
-    return subprocess.run([sys.executable, "-m", "cosim", "simulate", *args], capture_output=True, text=True,
-                          timeout=timeout)
+    return cli("simulate", *args, timeout=60)
 
 
 def test_a_locked_pivot_refuses_a_start_velocity():

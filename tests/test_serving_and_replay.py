@@ -148,22 +148,21 @@ def test_a_split_retake_after_restore_is_the_straight_run_bit_for_bit(open_fmu):
     ball.step(0.0, 1.0)
     straight = state(ball)
     t1 = ball.get("t_event")                       # the located first impact
-    for split in ([0.37], [t1], [0.2, t1, 0.6, 0.9], [0.1 * k for k in range(1, 10)]):
+
+    def retaken(split, end):
+        """The state at `end` stepped from the restored s0 through the points of `split`."""
         ball.set_state(s0)
-        points = [0.0] + split + [1.0]
+        points = [0.0] + split + [end]
         for a, b in zip(points, points[1:]):
             ball.step(a, b - a)
-        assert state(ball) == straight, split
-    ball.set_state(s0)
-    ball.step(0.0, 5.0)
-    straight5 = state(ball)
+        return state(ball)
+
+    for split in ([0.37], [t1], [0.2, t1, 0.6, 0.9], [0.1 * k for k in range(1, 10)]):
+        assert retaken(split, 1.0) == straight, split
+    straight5 = retaken([], 5.0)
     t_inf = closed_form_impacts()[1]
     for split in ([4.0], [4.06, t_inf, 4.5], [1.0, 2.0, 3.0, 4.0]):
-        ball.set_state(s0)
-        points = [0.0] + split + [5.0]
-        for a, b in zip(points, points[1:]):
-            ball.step(a, b - a)
-        assert state(ball) == straight5, split
+        assert retaken(split, 5.0) == straight5, split
     ball.free_state(s0)
 
 

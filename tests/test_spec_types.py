@@ -3,8 +3,6 @@ the frame's validate, plants reading them through PAR_INT/PAR_BOOL, scenario val
 
 Every FMU here is built into the test's temporary directory, never into fmus/."""
 import shutil
-import subprocess
-import sys
 import textwrap
 
 import fmpy
@@ -16,6 +14,7 @@ from cosim.build import ROOT, build_model, generate_header, generate_tables
 from cosim.fmu import FMU, FMUError
 from cosim.scenario import Scenario, ScenarioError
 from cosim.spec import SpecError, load_spec
+from conftest import cli
 
 CONTROLLER = """\
 model_name = "Typed"
@@ -139,6 +138,10 @@ def test_every_plant_has_the_switch_table():
         if spec.kind == "plant":
             row = [f"B_{c['switch']}" if c["switch"] else "-1" for c in spec.contacts]
             assert f"const int IDX_CONTACT_SWITCH[NC] = {{{', '.join(row)}}};" in generate_tables(spec, "{g}"), d
+    # and the switched plants switch what they should (not derived from load_spec)
+    for plant, row in (("two_link_arm", "-1, B_wall"), ("juggler2d", "-1, B_wedge")):
+        spec = load_spec(ROOT / "plant_src" / plant / "model.toml")
+        assert f"const int IDX_CONTACT_SWITCH[NC] = {{{row}}};" in generate_tables(spec, "{g}"), plant
 
 
 # ---------------------------------------------------------------- built FMUs
@@ -271,7 +274,7 @@ def test_a_scenario_value_of_the_wrong_type_is_refused(built, tmp_path, name, pa
         Scenario(path).master()
     for w in words:
         assert w in str(err.value), str(err.value)
-    p = subprocess.run([sys.executable, "-m", "cosim", "check", str(path)], capture_output=True, text=True, cwd=ROOT)
+    p = cli("check", str(path))
     assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
     assert len(p.stderr.strip().splitlines()) == 1 and words[0] in p.stderr, p.stderr
 
@@ -282,4 +285,9 @@ def test_a_scenario_value_of_the_right_type_is_taken(built, tmp_path, name, para
     """Integral floats and 0/1 pass too: `cosim --set` hands every value over as a float."""
     path = tmp_path / "s.toml"
     path.write_text(scenario_text(built[name], parameters))
-    Scenario(path).components()
+    plant = Scenario(path).components()["plant"]
+    plant.initialize(0.0)
+    var, expected = ("wall", True) if name == "TwoLinkArm" else ("N", 4)
+    value = plant.fmu.get(var)
+    assert value == expected and type(value) is type(expected), (var, value)
+    plant.fmu.close()

@@ -22,8 +22,9 @@ int contact_on(const FmuState *s, int j) {
     return IDX_CONTACT_SWITCH[j] < 0 || s->b[IDX_CONTACT_SWITCH[j]];
 }
 
-/* The gaps as the kernel sees them: a switched-off contact is infinitely far and has no normal. */
-static void gaps(Kernel *k, const double *q, const double *v, double *f, double *W, double *Wdv) {
+const int NONE_HELD[NC] = {0};
+
+void gaps(Kernel *k, const double *q, const double *v, double *f, double *W, double *Wdv) {
     plant_gaps(k->s->r, q, v, f, W, Wdv);
     for (int j = 0; j < NC; j++) {
         if (contact_on(k->s, j)) continue;
@@ -36,6 +37,13 @@ static void gaps(Kernel *k, const double *q, const double *v, double *f, double 
 double normal_velocity(const Eval *ev, int j, const double *v) { return dot(NQ, &ev->W[j * NQ], v); }
 
 double delassus_diag(const Eval *ev, int j) { return dot(NQ, &ev->W[j * NQ], &ev->MinvWT[j * NQ]); }
+
+/* Contact j lets go at t: open, no accumulation pending, reported. */
+static void detach(FmuState *s, int j, double t) {
+    s->model.closed[j] = 0;
+    s->model.t_close[j] = INFINITY;
+    record_event(s, EV_DETACHED, j, t);
+}
 
 /* Delassus matrix D = W_S M^-1 W_S^T of the contacts in `set` (Bourgeot & Brogliato eq. 3). */
 void delassus(const Eval *ev, const int *set, int n, double *D) {
@@ -62,23 +70,23 @@ void hold(Eval *ev, const int *held) {
 
 void evaluate(Kernel *k, double t, const double *q, const double *v, const int *held, Eval *ev) {
     const FmuState *s = k->s;
-    double u[ALLOC(NU)];
+    double u[ALLOC(NU)], L[NQ * NQ], F[NQ];      /* L: the Cholesky factor of M */
     COUNT(k, CNT_EVALUATIONS);
     frame_inputs_at(s, t, u);
-    plant_mass(s->r, q, ev->L);
-    ev->ok = chol_factor(NQ, ev->L) == 0;
-    plant_forces(s->r, t, q, v, u, ev->F);
+    plant_mass(s->r, q, L);
+    ev->ok = chol_factor(NQ, L) == 0;
+    plant_forces(s->r, t, q, v, u, F);
     gaps(k, q, v, ev->f, ev->W, ev->Wdv);
     if (!ev->ok) {
         memset(ev->lambda, 0, sizeof ev->lambda);
         memset(ev->a, 0, sizeof ev->a);
         return;
     }
-    memcpy(ev->MinvF, ev->F, sizeof ev->F);
-    chol_solve(NQ, ev->L, ev->MinvF);
+    memcpy(ev->MinvF, F, sizeof F);
+    chol_solve(NQ, L, ev->MinvF);
     for (int j = 0; j < NC; j++) {
         memcpy(&ev->MinvWT[j * NQ], &ev->W[j * NQ], NQ * sizeof(double));
-        chol_solve(NQ, ev->L, &ev->MinvWT[j * NQ]);
+        chol_solve(NQ, L, &ev->MinvWT[j * NQ]);
     }
     hold(ev, held);
 }
@@ -89,11 +97,9 @@ void evaluate(Kernel *k, double t, const double *q, const double *v, const int *
  * contacts are dependent. */
 int project(Kernel *k, double t, const Eval *ev_at_q) {
     MechState *m = &k->s->model;
-    int C[NC], nc = 0, none[NC];
-    for (int j = 0; j < NC; j++) {
-        none[j] = 0;
+    int C[NC], nc = 0;
+    for (int j = 0; j < NC; j++)
         if (m->closed[j]) C[nc++] = j;
-    }
     if (nc == 0) return 1;
     if (!ev_at_q) {
         /* on the constraints already (a resting contact): the gaps tell, without the mechanics */
@@ -107,7 +113,7 @@ int project(Kernel *k, double t, const Eval *ev_at_q) {
     for (int pass = 0; pass < 4; pass++) {
         /* passes 0..2 correct positions, pass 3 velocities */
         if (!cur) {
-            evaluate(k, t, m->q, m->v, none, &ev);
+            evaluate(k, t, m->q, m->v, NONE_HELD, &ev);
             if (!ev.ok) return 0;
             cur = &ev;
         }
@@ -152,8 +158,7 @@ int contact_lcp(const Eval *ev, const int *K, int nk, double *lam, double *acc, 
         b[i] = dot(NQ, &ev->W[K[i] * NQ], ev->MinvF) + ev->Wdv[K[i]];
         *scale = fmax(*scale, fabs(b[i]) / D[i * nk + i]);
     }
-    double residual;
-    int status = lcp_solve(nk, D, b, lam, w, &residual);
+    int status = lcp_lemke(nk, D, b, lam, w);
     if (status == LCP_OK && acc) memcpy(acc, w, nk * sizeof(double));
     return status;
 }
@@ -168,9 +173,7 @@ static void lcp_failure(Message *err, const char *which, int status, const int *
 /* Mechanics at the current state, given (ev, from the caller at the same state) or evaluated. */
 static const Eval *at_state(Kernel *k, double t, Eval *ev, const Eval *given, Message *err) {
     if (given) return given;
-    int none[NC];
-    memset(none, 0, sizeof none);
-    evaluate(k, t, k->s->model.q, k->s->model.v, none, ev);
+    evaluate(k, t, k->s->model.q, k->s->model.v, NONE_HELD, ev);
     if (!ev->ok) message_set(err, "the mass matrix is not positive definite at t = %.17g s", t);
     return ev->ok ? ev : NULL;
 }
@@ -208,9 +211,8 @@ int decide_contacts(Kernel *k, double t, const Eval *given, Message *err) {
      * force that appears at a higher order in time (a tangential push on a curved contact) or
      * whose first order is below the rounding of the others (a very slow ramp). */
     for (double dt = T_NEXT_ORDER * (1.0 + fabs(t)); any_undecided && dt <= T_NEXT_ORDER_MAX * (1.0 + fabs(t)); dt *= 100.0) {
-        int held[NC], none[NC];
+        int held[NC];
         memset(held, 0, sizeof held);
-        memset(none, 0, sizeof none);
         for (int i = 0; i < nk; i++) held[K[i]] = close[i] || undecided[i];
         double q[NQ], v[NQ], lam2[NC], acc2[NC], scale2, h = dt / NEXT_ORDER_SUBSTEPS;
         memcpy(q, m->q, sizeof q);
@@ -225,7 +227,7 @@ int decide_contacts(Kernel *k, double t, const Eval *given, Message *err) {
                 v[c] += h * at.a[c];
             }
         }
-        if (ok) evaluate(k, t + dt, q, v, none, &at);
+        if (ok) evaluate(k, t + dt, q, v, NONE_HELD, &at);
         if (!ok || !at.ok || contact_lcp(&at, K, nk, lam2, acc2, &scale2) != LCP_OK) break;
         any_undecided = 0;
         for (int i = 0; i < nk; i++) {
@@ -238,11 +240,9 @@ int decide_contacts(Kernel *k, double t, const Eval *given, Message *err) {
     }
     for (int i = 0; i < nk; i++) {
         int j = K[i], was = m->closed[j];
-        m->closed[j] = close[i];
-        if (was && !m->closed[j]) {
-            m->t_close[j] = INFINITY;
-            record_event(s, EV_DETACHED, j, t);
-        } else if (!was && m->closed[j]) {
+        if (was && !close[i]) detach(s, j, t);
+        else if (!was && close[i]) {
+            m->closed[j] = 1;
             record_event(s, EV_CLOSED, j, t);
         }
     }
@@ -257,8 +257,7 @@ static int impact_lcp(const Eval *ev, const int *act, int na, const double *eff_
     double D[NC * NC] = {0}, b[NC] = {0}, w[NC];
     delassus(ev, act, na, D);
     for (int i = 0; i < na; i++) b[i] = (1.0 + eff_e[i]) * dot(NQ, &ev->W[act[i] * NQ], vm);
-    double residual;
-    int status = lcp_solve(na, D, b, P, w, &residual);
+    int status = lcp_lemke(na, D, b, P, w);
     if (status != LCP_OK) return status;
     memcpy(vp, vm, NQ * sizeof(double));
     for (int i = 0; i < na; i++)
@@ -338,11 +337,7 @@ static int impact(Kernel *k, double t, Eval *ev, Message *err) {
         Eval flight;
         evaluate(k, t, m->q, m->v, held, &flight);
         double acc = dot(NQ, &ev->W[j * NQ], flight.a) + flight.Wdv[j];
-        if (!flight.ok || acc >= 0.0 || law_accumulation_tail(s, wp, acc, 0.0) < 0.0) {
-            m->closed[j] = 0;
-            m->t_close[j] = INFINITY;
-            record_event(s, EV_DETACHED, j, t);
-        }
+        if (!flight.ok || acc >= 0.0 || law_accumulation_tail(s, wp, acc, 0.0) < 0.0) detach(s, j, t);
     }
     return decide_contacts(k, t, NULL, err);
 }
@@ -363,11 +358,7 @@ int settle(Kernel *k, double t, int located, Message *err) {
     FmuState *s = k->s;
     MechState *m = &s->model;
     for (int j = 0; j < NC; j++) {
-        if (!contact_on(s, j) && m->closed[j]) {     /* a tunable switch turned it off */
-            m->closed[j] = 0;
-            m->t_close[j] = INFINITY;
-            record_event(s, EV_DETACHED, j, t);
-        }
+        if (!contact_on(s, j) && m->closed[j]) detach(s, j, t);   /* a tunable switch turned it off */
         if (m->t_close[j] <= t + T_ROUND * (1.0 + fabs(t))) {
             m->t_close[j] = INFINITY;
             record_event(s, EV_CLOSED, j, t);

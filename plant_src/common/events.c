@@ -28,7 +28,7 @@ static double monitor_value(Kernel *k, const Step *st, const Monitor *mo, double
     if (!mo->multiplier) {
         double f[NC], W[NC * NQ], Wdv[NC];
         COUNT(k, CNT_GAP_EVALUATIONS);
-        plant_gaps(k->s->r, y, y + NQ, f, W, Wdv);
+        gaps(k, y, y + NQ, f, W, Wdv);
         *raw = f[mo->j];
         if (!mo->divided) return f[mo->j];
         return t > st->t0 ? (f[mo->j] - mo->f0) / (t - st->t0) : mo->v0;
@@ -74,7 +74,7 @@ static double gap_rate(Kernel *k, const Step *st, int j, double t) {
     double y[NY], f[NC], W[NC * NQ], Wdv[NC];
     dense(st, t, y);
     COUNT(k, CNT_GAP_EVALUATIONS);
-    plant_gaps(k->s->r, y, y + NQ, f, W, Wdv);
+    gaps(k, y, y + NQ, f, W, Wdv);
     return dot(NQ, &W[j * NQ], y + NQ);
 }
 
@@ -112,7 +112,7 @@ double find_event(Kernel *k, const Step *st, const Eval *ev0, int *gap_j) {
     int any_closed = 0;
     for (int j = 0; j < NC; j++) {
         Watch *x = &wt[j];
-        x->live = contact_on(s, j);
+        x->live = 1;        /* a switched-off contact: its gap is +inf (gaps), it never crosses */
         x->mo = (Monitor){m->closed[j], j, 0, 0.0, ev0->f[j]};
         x->wa = 0.0;
         if (!x->mo.multiplier) {
@@ -140,7 +140,7 @@ double find_event(Kernel *k, const Step *st, const Eval *ev0, int *gap_j) {
             evaluate(k, tk, y, y + NQ, m->closed, &ev);
         } else {
             COUNT(k, CNT_GAP_EVALUATIONS);
-            plant_gaps(s->r, y, y + NQ, ev.f, ev.W, ev.Wdv);
+            gaps(k, y, y + NQ, ev.f, ev.W, ev.Wdv);
         }
         for (int j = 0; j < NC; j++) {
             Watch *x = &wt[j];

@@ -402,7 +402,7 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 /* ---------------------------------------------------------------- FMU state */
 
 #define STATE_MAGIC "cosimFS"
-#define STATE_VERSION 3u     /* 2: the kernel's per-contact event masks (the event contract); 3: its pending step */
+#define STATE_VERSION 4u     /* 2: the kernel's per-contact event masks (the event contract); 3: its pending step; 4: leaner */
 
 typedef struct {
     char magic[8];
@@ -412,13 +412,8 @@ typedef struct {
     uint64_t checksum;
 } StateHeader;
 
-/* FNV-1a: detects a corrupted payload */
-static uint64_t checksum(const void *data, size_t n) {
-    const unsigned char *p = data;
-    uint64_t h = 1469598103934665603ull;
-    for (size_t i = 0; i < n; i++) { h ^= p[i]; h *= 1099511628211ull; }
-    return h;
-}
+/* detects a corrupted payload */
+static uint64_t checksum(const void *data, size_t n) { return fnv1a(FNV_START, data, n); }
 
 typedef struct {
     FrameState state;

@@ -97,16 +97,12 @@ void inputs_now(const FmuState *s, InputFunctions *in) {
 
 /* FNV-1a over the bits of every Real, Integer and Boolean parameter */
 unsigned long long parameter_hash(const FmuState *s) {
-    unsigned long long h = 1469598103934665603ull;
+    unsigned long long h = FNV_START;
     for (int n = 0; n < NVARS; n++) {
         const VarInfo *v = &MODEL_VARS[n];
         if (v->causality != C_PARAMETER) continue;
-        unsigned char bytes[sizeof(double)];
-        size_t len = sizeof(int);
-        if (v->type == T_REAL) { memcpy(bytes, &s->r[v->index], sizeof(double)); len = sizeof(double); }
-        else if (v->type == T_INTEGER) memcpy(bytes, &s->z[v->index], sizeof(int));
-        else memcpy(bytes, &s->b[v->index], sizeof(int));
-        for (size_t i = 0; i < len; i++) { h ^= bytes[i]; h *= 1099511628211ull; }
+        if (v->type == T_REAL) h = fnv1a(h, &s->r[v->index], sizeof(double));
+        else h = fnv1a(h, v->type == T_INTEGER ? &s->z[v->index] : &s->b[v->index], sizeof(int));
     }
     return h;
 }
@@ -118,14 +114,15 @@ static int same_key(const ReplaySlot *r, double t, double h, const double *y, co
 }
 
 const ReplaySlot *replay_find(const KernelWork *w, double t, double h, const double *y, const int *closed,
-                              const InputFunctions *in) {
+                              unsigned long long params, const InputFunctions *in) {
     if (!w) return NULL;
     for (int n = 0; n < REPLAY_SLOTS; n++)
-        if (same_key(&w->slot[n], t, h, y, closed, w->params, in)) return &w->slot[n];
+        if (same_key(&w->slot[n], t, h, y, closed, params, in)) return &w->slot[n];
     return NULL;
 }
 
-void replay_store(KernelWork *w, double t, double h, const double *y, const int *closed, const InputFunctions *in,
+void replay_store(KernelWork *w, double t, double h, const double *y, const int *closed, unsigned long long params,
+                  const InputFunctions *in,
                   double err, const Step *st, double event, int gap) {
     if (!w) return;
     ReplaySlot *r = &w->slot[w->next];
@@ -135,7 +132,7 @@ void replay_store(KernelWork *w, double t, double h, const double *y, const int 
     r->h = h;
     memcpy(r->y, y, sizeof r->y);
     memcpy(r->closed, closed, sizeof r->closed);
-    r->params = w->params;
+    r->params = params;
     r->inputs = *in;
     r->err = err;
     if (st) r->st = *st;

@@ -92,8 +92,6 @@ static inline double dot(int n, const double *a, const double *b) {
  * with the contacts `held` bilateral their multipliers lambda and the acceleration a. */
 typedef struct {
     int ok;                  /* 0 if M or D_C is singular */
-    double L[NQ * NQ];       /* Cholesky factor of M */
-    double F[NQ];
     double f[NC], W[NC * NQ], Wdv[NC];
     double MinvF[NQ];
     double MinvWT[NC * NQ];  /* row j holds M^-1 W_j^T */
@@ -103,6 +101,10 @@ typedef struct {
 
 /* whether contact j exists (a spec's switch may turn it off) */
 KERNEL_INTERNAL int contact_on(const FmuState *s, int j);
+/* the gaps as the kernel sees them: a switched-off contact infinitely far, without a normal */
+KERNEL_INTERNAL void gaps(Kernel *k, const double *q, const double *v, double *f, double *W, double *Wdv);
+/* no contact held */
+extern KERNEL_INTERNAL const int NONE_HELD[NC];
 KERNEL_INTERNAL void evaluate(Kernel *k, double t, const double *q, const double *v, const int *held, Eval *ev);
 /* the multipliers and acceleration of ev for another set of held contacts (no new evaluation) */
 KERNEL_INTERNAL void hold(Eval *ev, const int *held);
@@ -140,9 +142,10 @@ KERNEL_INTERNAL int inputs_same(const InputFunctions *a, const InputFunctions *b
 KERNEL_INTERNAL void inputs_now(const FmuState *s, InputFunctions *in);
 KERNEL_INTERNAL unsigned long long parameter_hash(const FmuState *s);
 KERNEL_INTERNAL const ReplaySlot *replay_find(const KernelWork *w, double t, double h, const double *y,
-                                              const int *closed, const InputFunctions *in);
+                                              const int *closed, unsigned long long params, const InputFunctions *in);
 KERNEL_INTERNAL void replay_store(KernelWork *w, double t, double h, const double *y, const int *closed,
-                                  const InputFunctions *in, double err, const Step *st, double event, int gap);
+                                  unsigned long long params, const InputFunctions *in, double err, const Step *st,
+                                  double event, int gap);
 
 /* ---------------------------------------------------------------- events.c */
 

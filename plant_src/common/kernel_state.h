@@ -54,9 +54,7 @@ typedef struct {
     double served_time;      /* the point it served last: a doStep from another time drops it */
     double pending_event;    /* the earliest event find_event located on it (> its end if none) */
     int pending_gap;         /* the open contact whose gap gave it, -1 if none */
-    InputFunctions pending_inputs;
     unsigned long long pending_params;
-    int lookahead;           /* steps may reach past the communication point (inputs were unchanged) */
     InputFunctions last_inputs;   /* the inputs of the last doStep */
 } MechState;
 
@@ -78,7 +76,6 @@ typedef struct {
 typedef struct {
     ReplaySlot slot[REPLAY_SLOTS];
     int next;
-    unsigned long long params;   /* the hash for the doStep in progress */
 #ifdef COSIM_COUNTERS
     long long count[N_COUNTERS];
 #endif

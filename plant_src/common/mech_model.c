@@ -141,7 +141,7 @@ static int go_on_pending(Kernel *k, double t_end, double *t, Message *err) {
 static double trial(Kernel *k, double t, double h, const double *y, const InputFunctions *inputs, Start *start,
                     Step *st, double *te, int *gap_j) {
     MechState *m = &k->s->model;
-    const ReplaySlot *rec = replay_find(k->w, t, h, y, m->closed, inputs);
+    const ReplaySlot *rec = replay_find(k->w, t, h, y, m->closed, k->s->param_hash, inputs);
     if (rec) {
         COUNT(k, CNT_REPLAYED);
         *st = rec->st;
@@ -166,7 +166,7 @@ static double trial(Kernel *k, double t, double h, const double *y, const InputF
     }
     int accepted = e >= 0.0 && e <= 1.0;
     if (accepted) *te = find_event(k, st, &start->ev, gap_j);
-    replay_store(k->w, t, h, y, m->closed, inputs, e, accepted ? st : NULL, *te, *gap_j);
+    replay_store(k->w, t, h, y, m->closed, k->s->param_hash, inputs, e, accepted ? st : NULL, *te, *gap_j);
     if (accepted) {
         /* the last stage was evaluated at the step's end: the next trial's first */
         start->valid = last.ok;
@@ -187,11 +187,11 @@ int model_do_step(FmuState *s, ModelWork *w, double t_end, Message *err) {
     /* hashed once per parameter change, not per step (the frame zeroes it when one is set) */
     if (s->param_hash == 0) s->param_hash = parameter_hash(s) | 1u;
     unsigned long long params = s->param_hash;
-    w->params = params;
     /* a host that sets its inputs to what they were lets steps reach past its points */
-    m->lookahead = NU == 0 || inputs_same(&inputs, &m->last_inputs);
+    int lookahead = NU == 0 || inputs_same(&inputs, &m->last_inputs);
     m->last_inputs = inputs;
-    if (m->has_pending && (!inputs_same(&inputs, &m->pending_inputs) || params != m->pending_params)) m->has_pending = 0;
+    /* the pending step was computed with the last doStep's inputs */
+    if (m->has_pending && (!lookahead || params != m->pending_params)) m->has_pending = 0;
     /* the host's communication point may differ from the served one by its rounding (the frame
      * accepts 1e-12 (1 + |t|)): the state is at the served time, and its step goes on from there */
     if (m->has_pending) s->time = t = m->served_time;
@@ -205,7 +205,7 @@ int model_do_step(FmuState *s, ModelWork *w, double t_end, Message *err) {
         }
         /* a step reaches past the point up to the experiment's end (as far as a single doStep
          * to it would), or without one LOOKAHEAD communication steps of this size */
-        double t_stop = !m->lookahead ? t_end : isfinite(s->stop_time) ? fmax(s->stop_time, t_end) : t_end + LOOKAHEAD * (t_end - m->t_step_start);
+        double t_stop = !lookahead ? t_end : isfinite(s->stop_time) ? fmax(s->stop_time, t_end) : t_end + LOOKAHEAD * (t_end - m->t_step_start);
         for (int j = 0; j < NC; j++)
             if (m->t_close[j] < t_stop) t_stop = m->t_close[j];
         if (!(m->h_try > 0.0) || !isfinite(m->h_try)) m->h_try = 1e-3;  /* a state set from outside */
@@ -221,7 +221,7 @@ int model_do_step(FmuState *s, ModelWork *w, double t_end, Message *err) {
         if (!(e >= 0.0) || !isfinite(e)) {
             if (t_stop > t_end && t + h > t_end) {
                 /* a step past the communication point failed: stay inside it */
-                m->lookahead = 0;
+                lookahead = 0;
                 continue;
             }
             if (e < 0.0) message_set(err, "the mass matrix or the Delassus matrix of the closed contacts became singular near t = %.17g s", t);
@@ -245,7 +245,7 @@ int model_do_step(FmuState *s, ModelWork *w, double t_end, Message *err) {
          * (polynomial flights): the next one is kept within EVENT_STEP_RATIO times the time to
          * the event this one found, so that the dense output that locates the next event is not
          * a polynomial of a much longer step, whose rounding grows with its length squared. */
-        if (m->lookahead && te > st.t0 && te <= st.t0 + st.h)
+        if (lookahead && te > st.t0 && te <= st.t0 + st.h)
             m->h_try = fmin(m->h_try, fmax(EVENT_STEP_RATIO * (te - st.t0), 1e-3 * m->h_try));
         m->has_pending = 1;
         m->pending = st;
@@ -253,7 +253,6 @@ int model_do_step(FmuState *s, ModelWork *w, double t_end, Message *err) {
         m->pending_stop = clipped;
         m->pending_event = te;
         m->pending_gap = gap_j;
-        m->pending_inputs = inputs;
         m->pending_params = params;
     }
     s->time = t_end;
@@ -277,16 +276,12 @@ int model_initialize(FmuState *s, Message *err) {
     m->t_event = s->time;
     m->t_step_event = s->time;
     m->t_loop = -INFINITY;
-    m->lookahead = NU == 0;
     inputs_now(s, &m->last_inputs);
-    int none[NC];
-    memset(none, 0, sizeof none);
     Eval ev;
-    evaluate(&k, s->time, m->q, m->v, none, &ev);
+    evaluate(&k, s->time, m->q, m->v, NONE_HELD, &ev);
     if (!ev.ok) { message_set(err, "the mass matrix M(q0) is not symmetric positive definite; check the mass and inertia parameters"); return 0; }
     for (int j = 0; j < NC; j++) {
         double w = normal_velocity(&ev, j, m->v);
-        if (!contact_on(s, j)) continue;
         if (ev.f[j] < -gap_tol(s)) {
             message_set(err, "the initial state is inside the obstacle of contact '%s': its gap is %.6g < 0; choose start values (%s) with a gap >= 0",
                          CONTACT_NAMES[j], ev.f[j], START_VALUE_NAMES);

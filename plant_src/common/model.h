@@ -70,6 +70,15 @@ int model_output_derivative(FmuState *s, int idx, double *value);
 /* inputs at time t, polynomial extrapolation from the last communication point */
 void frame_inputs_at(const FmuState *s, double t, double *u);
 void message_set(Message *m, const char *fmt, ...);
+
+/* FNV-1a over n bytes, continuing from h (FNV_START to begin): the frame's state checksum and the
+ * kernel's parameter hash */
+#define FNV_START 1469598103934665603ull
+static inline unsigned long long fnv1a(unsigned long long h, const void *data, size_t n) {
+    const unsigned char *p = data;
+    for (size_t i = 0; i < n; i++) { h ^= p[i]; h *= 1099511628211ull; }
+    return h;
+}
 void message_append(Message *m, const char *fmt, ...);
 
 #endif
