@@ -21,7 +21,8 @@ int model_initialize(FmuState *s, Message *err) {
     return 1;
 }
 
-int model_do_step(FmuState *s, ModelWork *w, double t_end, Message *err) {
+int model_do_step(FmuState *s, ModelWork *w, double t_end, int event_return, Message *err) {
+    (void)event_return;
     (void)w;
     (void)err;
     s->time = t_end;  /* a static law: nothing to integrate */

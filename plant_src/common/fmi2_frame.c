@@ -352,7 +352,7 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 /* ---------------------------------------------------------------- FMU state */
 
 #define STATE_MAGIC "cosimFS"
-#define STATE_VERSION 5u     /* 2: the kernel's per-contact event masks (the event contract); 3: its pending step; 4: leaner; 5: compliant contacts' onset speeds */
+#define STATE_VERSION 6u     /* 2: the kernel's per-contact event masks (the event contract); 3: its pending step; 4: leaner; 5: compliant contacts' onset speeds; 6: an event left due by an early return */
 
 typedef struct {
     char magic[8];
@@ -533,7 +533,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
         return fail(in, fn, "the step to %.17g s goes past the stopTime %.17g s set in fmi2SetupExperiment", t_end, in->stop_time);
     Message err = {{0}};
     in->s.time = currentCommunicationPoint;
-    if (!model_do_step(&in->s, &in->work, t_end, &err))
+    if (!model_do_step(&in->s, &in->work, t_end, STEP_THROUGH, &err))
         return fail(in, fn, "%s", err.text);
     in->s.outputs_valid = 0;
     return fmi2OK;

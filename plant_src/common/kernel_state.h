@@ -57,6 +57,12 @@ typedef struct {
     int pending_gap;         /* the open contact whose gap gave it, -1 if none */
     unsigned long long pending_params;
     InputFunctions last_inputs;   /* the inputs of the last doStep */
+    /* An event instant reached by a doStep that returned before applying it (STEP_RETURN_BEFORE):
+     * the state is as it arrived there, the event due at t_due (on the open contact due_gap whose
+     * gap was located crossing, -1 if none) */
+    int event_due;
+    int due_gap;
+    double t_due;
 } MechState;
 
 /* Replay: the trials of the last steps, keyed by everything they depend on. A step retaken after
@@ -86,5 +92,8 @@ typedef struct {
 #define MODEL_STATE_TYPE MechState
 #define MODEL_WORK_TYPE KernelWork
 #define MODEL_HAS_COUNTERS 1
+#ifndef MODEL_HAS_EVENTS
+#define MODEL_HAS_EVENTS 1   /* model_event_pending and model_handle_event (model.h) */
+#endif
 
 #endif

@@ -106,9 +106,38 @@ static int start_is(const Start *p, const MechState *m, double t, const double *
     return p->valid && p->t == t && !memcmp(p->y, y, sizeof p->y) && same_mode(m, p->closed, p->v_onset);
 }
 
+/* The state has arrived at the event instant t (located on the open contact `located`, -1 if
+ * none): its events are settled there; or, returning before an event (STEP_RETURN_BEFORE), where
+ * settling finds one after the step's start, the state stays as it arrived and the event is due. */
+static int at_event(Kernel *k, double t, int located, int event_return, Message *err) {
+    FmuState *s = k->s;
+    MechState *m = &s->model;
+    if (event_return != STEP_RETURN_BEFORE) return check_loop(s, t, err) && settle(k, t, located, err);
+    /* settled to learn whether anything happens here (a located root may change nothing), then
+     * undone: model_handle_event settles it again, the same way */
+    FmuState arrived = *s;
+    if (!(check_loop(s, t, err) && settle(k, t, located, err))) return 0;
+    if (!m->step_has_inner) return 1;
+    *s = arrived;
+    m->event_due = 1;
+    m->t_due = t;
+    m->due_gap = located;
+    return 1;
+}
+
+int model_event_pending(const FmuState *s) { return s->model.event_due; }
+
+int model_handle_event(FmuState *s, ModelWork *w, Message *err) {
+    Kernel k = {s, w};
+    MechState *m = &s->model;
+    if (!m->event_due) return 1;
+    m->event_due = 0;
+    return check_loop(s, m->t_due, err) && settle(&k, m->t_due, m->due_gap, err);
+}
+
 /* Goes on along the pending step, from t towards t_end: to an event located on it, to its end, or
  * to the point t_end inside it. */
-static int go_on_pending(Kernel *k, double t_end, double *t, Message *err) {
+static int go_on_pending(Kernel *k, double t_end, int event_return, double *t, Message *err) {
     FmuState *s = k->s;
     MechState *m = &s->model;
     const Step *st = &m->pending;
@@ -119,13 +148,13 @@ static int go_on_pending(Kernel *k, double t_end, double *t, Message *err) {
         m->has_pending = 0;
         *t = te;
         dense(st, te, y);
-        return arrive(k, y, te, err) && check_loop(s, te, err) && settle(k, te, m->pending_gap, err);
+        return arrive(k, y, te, err) && at_event(k, te, m->pending_gap, event_return, err);
     }
     if (m->pending_end <= t_end) {                                   /* its end */
         m->has_pending = 0;
         *t = m->pending_end;
         if (!arrive(k, st->y1, *t, err)) return 0;
-        return !(m->pending_stop || *t == t_end) || (check_loop(s, *t, err) && settle(k, *t, -1, err));
+        return !(m->pending_stop || *t == t_end) || at_event(k, *t, -1, event_return, err);
     }
     /* the point inside it, not settled: the step's event functions were watched up to its end,
      * so nothing happens here that was not located (settling would make the record depend on the
@@ -179,7 +208,7 @@ static double trial(Kernel *k, double t, double h, const double *y, const InputF
     return e;
 }
 
-int model_do_step(FmuState *s, ModelWork *w, double t_end, Message *err) {
+int model_do_step(FmuState *s, ModelWork *w, double t_end, int event_return, Message *err) {
     Kernel k = {s, w};
     MechState *m = &s->model;
     double t = s->time, y[NY];
@@ -197,11 +226,15 @@ int model_do_step(FmuState *s, ModelWork *w, double t_end, Message *err) {
      * accepts 1e-12 (1 + |t|)): the state is at the served time, and its step goes on from there */
     if (m->has_pending) s->time = t = m->served_time;
     clear_step_events(m, t);
+    /* an event left due by the last doStep is applied at this one's start (an importer that did
+     * not enter Event Mode) */
+    if (!model_handle_event(s, w, err)) return 0;
     if (!m->has_pending && !settle(&k, t, -1, err)) return 0;
     Start start = {0};
-    while (t < t_end) {
+    /* with early return, the first event instant after the start ends the step */
+    while (t < t_end && !(event_return != STEP_THROUGH && (m->step_has_inner || m->event_due))) {
         if (m->has_pending) {
-            if (!go_on_pending(&k, t_end, &t, err)) return 0;
+            if (!go_on_pending(&k, t_end, event_return, &t, err)) return 0;
             continue;
         }
         /* a step reaches past the point up to the experiment's end (as far as a single doStep
@@ -256,8 +289,9 @@ int model_do_step(FmuState *s, ModelWork *w, double t_end, Message *err) {
         m->pending_gap = gap_j;
         m->pending_params = params;
     }
-    s->time = t_end;
-    m->served_time = t_end;
+    /* an event within rounding after t_end is at t_end, as a step through it would have it */
+    s->time = fmin(t, t_end);
+    m->served_time = s->time;
     return 1;
 }
 

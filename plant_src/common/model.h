@@ -62,7 +62,22 @@ int model_initialize(FmuState *s, Message *err);  /* validates parameters, sets 
 /* A model's work area (MODEL_WORK_TYPE): owned by the instance, kept across steps, never part
  * of a saved FMU state (the kernel's record of steps for replay, its counters). */
 typedef MODEL_WORK_TYPE ModelWork;
-int model_do_step(FmuState *s, ModelWork *w, double t_end, Message *err);
+/* What doStep does at the events inside a step: FMI 2.0 and FMI 3.0 without early return handle
+ * every one and reach t_end (STEP_THROUGH); FMI 3.0 with early return stops at the first event
+ * instant after the step's start, with the event handled (STEP_RETURN_AFTER) or, in event mode,
+ * before it is applied (STEP_RETURN_BEFORE): the outputs are then the pre-event values and the
+ * event is due until model_handle_event applies it. An event exactly at t_end is handled inside
+ * the step, but with STEP_RETURN_BEFORE, where it is left due too. The step returned early iff
+ * s->time < t_end. */
+enum { STEP_THROUGH, STEP_RETURN_AFTER, STEP_RETURN_BEFORE };
+int model_do_step(FmuState *s, ModelWork *w, double t_end, int event_return, Message *err);
+#if MODEL_HAS_EVENTS
+/* 1 while an event left by STEP_RETURN_BEFORE awaits model_handle_event */
+int model_event_pending(const FmuState *s);
+/* applies the due event (nothing if none): 1, or 0 with a sentence. A doStep called while an
+ * event is due applies it first, at its start. */
+int model_handle_event(FmuState *s, ModelWork *w, Message *err);
+#endif
 void model_outputs(FmuState *s);
 /* d/dt of Real output r[idx] at the current point; returns 0 if it can */
 int model_output_derivative(FmuState *s, int idx, double *value);
