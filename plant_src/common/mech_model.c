@@ -108,7 +108,7 @@ static int start_is(const Start *p, const MechState *m, double t, const double *
 
 /* The state has arrived at the event instant t (located on the open contact `located`, -1 if
  * none): its events are settled there; or, returning before an event (STEP_RETURN_BEFORE), where
- * settling finds one after the step's start, the state stays as it arrived and the event is due. */
+ * settling finds one, the state stays as it arrived and the event is due. */
 static int at_event(Kernel *k, double t, int located, int event_return, Message *err) {
     FmuState *s = k->s;
     MechState *m = &s->model;
@@ -116,8 +116,9 @@ static int at_event(Kernel *k, double t, int located, int event_return, Message 
     /* settled to learn whether anything happens here (a located root may change nothing), then
      * undone: model_handle_event settles it again, the same way */
     FmuState arrived = *s;
+    int before = m->step_events;
     if (!(check_loop(s, t, err) && settle(k, t, located, err))) return 0;
-    if (!m->step_has_inner) return 1;
+    if (m->step_events == before) return 1;
     *s = arrived;
     m->event_due = 1;
     m->t_due = t;
@@ -229,10 +230,12 @@ int model_do_step(FmuState *s, ModelWork *w, double t_end, int event_return, Mes
     /* an event left due by the last doStep is applied at this one's start (an importer that did
      * not enter Event Mode) */
     if (!model_handle_event(s, w, err)) return 0;
-    if (!m->has_pending && !settle(&k, t, -1, err)) return 0;
+    /* events at the step's start (new inputs that pull a closed contact open it at once) */
+    if (!m->has_pending && !(event_return == STEP_THROUGH ? settle(&k, t, -1, err) : at_event(&k, t, -1, event_return, err)))
+        return 0;
     Start start = {0};
-    /* with early return, the first event instant after the start ends the step */
-    while (t < t_end && !(event_return != STEP_THROUGH && (m->step_has_inner || m->event_due))) {
+    /* with early return, the first event instant ends the step (one at its start at once) */
+    while (t < t_end && !(event_return != STEP_THROUGH && (m->step_events > 0 || m->event_due))) {
         if (m->has_pending) {
             if (!go_on_pending(&k, t_end, event_return, &t, err)) return 0;
             continue;
