@@ -7,6 +7,8 @@ announces its next time event, and reports what happened in a step as a :class:`
 typed events (:class:`cosim.contract.Event`):
 
 - our plant FMUs report every event of their kernel (the outputs of :mod:`cosim.contract`);
+- an FMI 3.0 FMU with early return and event mode ends its step at its first event (it
+  returns early, :attr:`Component.returns_early`): the master never rolls it back to find one;
 - for a foreign FMU the scenario declares indicator outputs; a sign change over a step is
   bracketed by bisection with rollback to the declared tolerance (such an FMU shows only its
   communication points: a sign change that reverts within one step is not seen);
@@ -19,18 +21,19 @@ from __future__ import annotations
 
 import abc
 import math
-from ctypes import CDLL, byref, c_double, c_size_t, c_void_p
+from ctypes import CDLL, byref, c_bool, c_double, c_int32, c_size_t, c_void_p
 from dataclasses import dataclass
 from operator import itemgetter
 from typing import Callable
 
 from fmpy.fmi2 import fmi2Boolean, fmi2FMUstate, fmi2Integer, fmi2Real, fmi2True, fmi2ValueReference
+from fmpy.fmi3 import fmi3False, fmi3ValueReference
 
 from . import contract
 from .block import Block
 from .contract import Event, EventKind
 from .errors import ConfigError, SimulationError
-from .fmu import FMU, FMUError
+from .fmu import FMU, MAX_EVENT_ITERATIONS, FMUError
 
 TYPE_ORDER = ("Real", "Integer", "Boolean")
 
@@ -58,10 +61,19 @@ QUIET = StepReport()
 
 
 class Component(abc.ABC):
-    """What the master needs of a component. ``inputs``/``outputs`` map names to :class:`Port`."""
+    """What the master needs of a component. ``inputs``/``outputs`` map names to :class:`Port`.
+
+    ``reached`` is where the component's last step ended: t + h, or for one that returns early
+    (``returns_early``, an FMI 3.0 FMU in event mode) the time of the event it returned at; before
+    any step, its start time."""
     name: str
     inputs: dict[str, Port]
     outputs: dict[str, Port]
+    reached: float = math.nan
+    returns_early: bool = False              # its step ends at its first event: never rolled back to find one
+    # an event closer than this to the end of a step is at its end (pre_reader), as two events that
+    # close are one event point for the master (its coincidence_tol, the same by default)
+    coincidence_tol: float = 1e-9
     can_interpolate_inputs: bool = False     # takes input derivatives over a step
     provides_derivatives: bool = False       # gives output derivatives
     reacts: bool = False                     # has an event method (a block that overrides Block.event)
@@ -87,6 +99,11 @@ class Component(abc.ABC):
     @abc.abstractmethod
     def reader(self, names: list[str]) -> Callable[[], list]:
         """A function returning the current values of the variables `names`."""
+
+    def pre_reader(self, names: list[str]) -> Callable[[], list]:
+        """A function returning the values of the variables `names` just before the events at the
+        end of the last step (the current values where it had none there)."""
+        return self.reader(names)
 
     def get(self, name: str) -> float:
         return self.reader([name])()[0]
@@ -126,14 +143,19 @@ class Component(abc.ABC):
 
 
 class FMUComponent(Component):
+    """An FMI 2.0 or FMI 3.0 FMU (for FMI 3.0 an instance of :class:`FMI3Component`)."""
+
+    def __new__(cls, name: str, fmu: FMU, *args, **kwargs):
+        return super().__new__(FMI3Component if cls is FMUComponent and fmu.fmi3 else cls)
+
     def __init__(self, name: str, fmu: FMU, parameters: dict | None = None, indicators: dict | None = None,
                  indicator_tol: float = 1e-10):
         self.name, self.fmu = name, fmu
         self.parameters = dict(parameters or {})
         md = fmu.md
-        self.inputs = {v.name: Port(v.name, getattr(v, "unit", None), _float(v.start), v.type)
+        self.inputs = {v.name: Port(v.name, getattr(v, "unit", None), _float(v.start), fmu.types[v.name])
                        for v in md.modelVariables if v.causality == "input"}
-        self.outputs = {v.name: Port(v.name, getattr(v, "unit", None), None, v.type)
+        self.outputs = {v.name: Port(v.name, getattr(v, "unit", None), None, fmu.types[v.name])
                         for v in md.modelVariables if v.causality == "output"}
         self.announces_time_events = contract.TIME_EVENT_OUTPUT in self.outputs
         self.can_interpolate_inputs = bool(md.coSimulation.canInterpolateInputs)
@@ -145,13 +167,13 @@ class FMUComponent(Component):
         self.indicator_tol = indicator_tol
         self._feedthrough = _fmu_feedthrough(md)
         self._vr = {v.name: v.valueReference for v in md.modelVariables}
-        self._types = {v.name: v.type for v in md.modelVariables}
+        self._types = dict(fmu.types)
         self._readers: dict[tuple, Callable] = {}
         # the FMI functions as ctypes objects of our own, without argtypes: arguments made once
         # (c_void_p, c_size_t, arrays) pass without conversion, at a third of the cost per call
         self._fmi = CDLL(fmu.slave.dll._name, handle=fmu.slave.dll._handle)
         self._c = c_void_p(fmu.slave.component)
-        self._fmi2DoStep = self._fmi.fmi2DoStep
+        self._bind_functions()
         self._messages_seen = 0
         self._pool: list = []                     # freed state buffers, reused by get_state
         self.bracket_steps = 0
@@ -170,6 +192,15 @@ class FMUComponent(Component):
         self._ind_before = None     # indicator values at the start of the next step (None: read them)
         self._crossing_at = math.nan    # the last crossing bracketed
         self.plan_reads([])
+
+    def _bind_functions(self) -> None:
+        f = self._fmi
+        self._fmi2DoStep = f.fmi2DoStep
+        self._get_fmu_state, self._set_fmu_state, self._free_fmu_state = f.fmi2GetFMUstate, f.fmi2SetFMUstate, f.fmi2FreeFMUstate
+
+    @property
+    def reached(self) -> float:
+        return self.fmu.time
 
     # -- set-up and values
     def initialize(self, start_time: float, stop_time: float | None = None) -> None:
@@ -211,6 +242,7 @@ class FMUComponent(Component):
         """The variables the master reads at every point (its record and its connections): from
         now on they come from one snapshot per point, taken with one FMI call per type after the
         step (which also says whether the step had events) and again after inputs change."""
+        self._planned = list(names)
         own = [contract.EVENT_COUNT] * self.native_events + [contract.TIME_EVENT_OUTPUT] * self.announces_time_events
         wanted = list(dict.fromkeys([*names, *own]))
         wanted.sort(key=lambda n: TYPE_ORDER.index(self._types[n]))
@@ -243,20 +275,45 @@ class FMUComponent(Component):
                 self._readers[key] = self._direct_reader(names)
         return self._readers[key]
 
-    def _direct_reader(self, names: list[str]):
-        """One FMI call per variable type, into buffers allocated once."""
+    def pre_reader(self, names: list[str]):
+        """Our plant's pre-impact velocities ``<v>_pre`` (cosim.contract.PRE_SUFFIX) in place of
+        the velocities when its last step ended at an impact (its last event instant, within
+        coincidence_tol of where the step ended), else the current values."""
+        read_now = self.reader(names)
+        pre = [n + contract.PRE_SUFFIX if n + contract.PRE_SUFFIX in self.outputs else n for n in names]
+        if not self.native_events or pre == names:
+            return read_now
+        read_pre = self.reader(pre)
+        impact = next(k for k in contract.KERNEL_KINDS if k.kind == EventKind.IMPACT)
+        read_last = self._direct_reader([contract.LAST_TIME, contract.mask_output("last", impact)])
+
+        def read():
+            t_last, struck = read_last()
+            at_end = struck and abs(self.fmu.time - t_last) <= self.coincidence_tol
+            return (read_pre if at_end else read_now)()
+        return read
+
+    _GETTERS = (("fmi2GetReal", fmi2Real), ("fmi2GetInteger", fmi2Integer), ("fmi2GetBoolean", fmi2Boolean))
+
+    def _typed_calls(self, names: list[str]) -> tuple[list, list | None]:
+        """The FMI get calls that read `names`, one per variable type, into buffers allocated once:
+        (function, value references, their number, buffer), and where each name's value is in
+        their concatenated results (None: in order)."""
         calls = []
-        for type_, ctype in zip(TYPE_ORDER, (fmi2Real, fmi2Integer, fmi2Boolean)):
+        for type_, (fname, ctype) in zip(TYPE_ORDER, self._GETTERS):
             pos = [i for i, n in enumerate(names) if self._types[n] == type_]
             if pos:
                 vrs = (fmi2ValueReference * len(pos))(*[self._vr[names[i]] for i in pos])
-                calls.append((getattr(self._fmi, f"fmi2Get{type_}"), vrs, c_size_t(len(pos)),
-                              (ctype * len(pos))(), pos))
-        comp = self._c
+                calls.append((getattr(self._fmi, fname), vrs, c_size_t(len(pos)), (ctype * len(pos))(), pos))
         # the values come grouped by type; names grouped so (as plan_reads orders them) need no reordering
         grouped = [p for *_, pos in calls for p in pos]
         place = None if grouped == list(range(len(names))) else [grouped.index(i) for i in range(len(names))]
-        fns = [(fn, vrs, n, buf) for fn, vrs, n, buf, _ in calls]
+        return [(fn, vrs, n, buf) for fn, vrs, n, buf, _ in calls], place
+
+    def _direct_reader(self, names: list[str]):
+        """One FMI call per variable type, into buffers allocated once."""
+        fns, place = self._typed_calls(names)
+        comp = self._c
 
         def read():
             out = []
@@ -343,16 +400,16 @@ class FMUComponent(Component):
     def get_state(self, reuse: "_FMUState | None" = None) -> "_FMUState":
         """An owned snapshot: fmi2GetFMUstate into `reuse`, a buffer of the pool, or a new one."""
         state = reuse or (self._pool.pop() if self._pool else _FMUState())
-        if self._fmi.fmi2GetFMUstate(self._c, state.ref) > 1:
+        if self._get_fmu_state(self._c, state.ref) > 1:
             state.owned = True
             self.free_state(state)
-            raise self._failed("fmi2GetFMUstate")
+            raise self._failed(self._get_fmu_state.__name__)
         state.time, state.owned = self.fmu.time, True
         return state
 
     def set_state(self, state: "_FMUState") -> None:
-        if self._fmi.fmi2SetFMUstate(self._c, state.buf) > 1:
-            raise self._failed("fmi2SetFMUstate")
+        if self._set_fmu_state(self._c, state.buf) > 1:
+            raise self._failed(self._set_fmu_state.__name__)
         self.fmu.time = state.time
         self._ind_before = self._snap = None
 
@@ -371,7 +428,7 @@ class FMUComponent(Component):
         """Frees the state buffers; the FMU stays open (for reuse from a pool)."""
         if self.fmu.slave is not None:
             for state in self._pool:
-                self._fmi.fmi2FreeFMUstate(self._c, state.ref)
+                self._free_fmu_state(self._c, state.ref)
         self._pool = []
 
     def close(self) -> None:
@@ -379,18 +436,207 @@ class FMUComponent(Component):
         self.fmu.close()
 
 
+class FMI3Component(FMUComponent):
+    """An FMI 3.0 FMU. Instantiated with early return and event mode (FMU's defaults, where the FMU
+    has them) it returns early at its first event: the step ends there (``reached``, the
+    lastSuccessfulTime), the values the master plans to read are taken just before the event
+    (before fmi3EnterEventMode: :meth:`pre_reader`), and the event is handled in Event Mode
+    (fmi3UpdateDiscreteStates until done). The component stays in Event Mode until its next step,
+    so that inputs the master sets after the event act from the event time; that step enters Step
+    Mode first (after one more event iteration if inputs were set in Event Mode, as the standard's
+    event mode asks).
+
+    Our plants report their events exactly as the FMI 2.0 ones (the kernel's report, read after
+    the update); a foreign FMU's event is one :data:`EventKind.STATE` event at ``reached``. A
+    foreign FMU without early return is bracketed on its declared indicators as an FMI 2.0 one is.
+    FMI 3.0 has no input derivatives."""
+
+    can_interpolate_inputs = False
+
+    def __init__(self, name: str, fmu: FMU, parameters: dict | None = None, indicators: dict | None = None,
+                 indicator_tol: float = 1e-10):
+        self._event_mode = False            # in Event Mode (after an event, until the next step)
+        self._inputs_in_event_mode = False  # inputs set since the last event iteration
+        self._pre_snap = None               # the planned reads just before the events at the end of the last step
+        super().__init__(name, fmu, parameters, indicators, indicator_tol)
+        self.can_interpolate_inputs = False
+        self.returns_early = fmu.early_return_allowed
+        if self.returns_early and self.indicators:
+            raise ConfigError(f"indicators of '{name}': its FMI 3.0 FMU returns early at its own events, so its steps "
+                              f"are not bracketed on indicators; open it without early return to bracket them")
+
+    _GETTERS = (("fmi3GetFloat64", c_double), ("fmi3GetInt32", c_int32), ("fmi3GetBoolean", c_bool))
+
+    def _bind_functions(self) -> None:
+        f = self._fmi
+        self._fmi3DoStep = f.fmi3DoStep
+        self._get_fmu_state, self._set_fmu_state, self._free_fmu_state = f.fmi3GetFMUState, f.fmi3SetFMUState, f.fmi3FreeFMUState
+        self._enter_event_mode, self._enter_step_mode = f.fmi3EnterEventMode, f.fmi3EnterStepMode
+        self._update_discrete_states = f.fmi3UpdateDiscreteStates
+        # the out-arguments of fmi3DoStep and fmi3UpdateDiscreteStates, made once
+        self._event_handling_needed, self._terminate, self._early_return = c_bool(), c_bool(), c_bool()
+        self._last_successful_time = c_double()
+        self._step_out = tuple(byref(x) for x in (self._event_handling_needed, self._terminate, self._early_return,
+                                                   self._last_successful_time))
+        self._needs_update, self._update_terminate = c_bool(), c_bool()
+        self._update_out = tuple(byref(x) for x in (self._needs_update, self._update_terminate, c_bool(), c_bool(),
+                                                     c_bool(), c_double()))
+
+    def initialize(self, start_time: float, stop_time: float | None = None) -> None:
+        super().initialize(start_time, stop_time)     # FMU.initialize leaves the FMU in Step Mode
+        self._event_mode = self._inputs_in_event_mode = False
+        self._pre_snap = None
+
+    def _direct_reader(self, names: list[str]):
+        """One FMI call per variable type, into buffers allocated once (fmi3Get* take nValues too)."""
+        fns, place = self._typed_calls(names)
+        comp = self._c
+
+        def read():
+            out = []
+            for fn, vrs, n, buf in fns:
+                if fn(comp, vrs, n, buf, n) > 1:
+                    raise self._failed(fn.__name__)
+                out += buf[:]
+            return out if place is None else [out[k] for k in place]
+        return read
+
+    def writer(self, names: list[str], with_derivatives: bool):
+        comp, n = self._c, len(names)
+        vrs, size = (fmi3ValueReference * n)(*[self._vr[x] for x in names]), c_size_t(n)
+        values = (c_double * n)()
+        set_float64 = self._fmi.fmi3SetFloat64
+
+        def write(vals, ds=None):
+            self._snap = None
+            self._inputs_in_event_mode |= self._event_mode
+            values[:] = vals
+            if set_float64(comp, vrs, size, values, size) > 1:
+                raise self._failed("fmi3SetFloat64")
+        return write
+
+    def pre_reader(self, names: list[str]):
+        """In event mode, the values taken just before fmi3EnterEventMode when the last step ended
+        at an event (else the current values); without it, as an FMI 2.0 FMU."""
+        if not self.fmu.event_mode_used:
+            return super().pre_reader(names)
+        missing = [n for n in names if n not in self._snap_index]
+        if missing:         # the snapshot before an event holds what the plan names
+            self.plan_reads(self._planned + missing)
+        read_now = self.reader(names)
+        layout = self._snap_index
+        idx = [layout[n] for n in names]
+
+        def read():
+            pre = self._pre_snap
+            if pre is None:
+                return read_now()
+            if self._snap_index is not layout:      # planned again since: look the names up anew
+                return self.pre_reader(names)()
+            return [pre[i] for i in idx]
+        return read
+
+    def plan_reads(self, names: list[str]) -> None:
+        super().plan_reads(names)
+        self._pre_snap = None       # of another layout
+
+    def output_derivative(self, name: str) -> float | None:
+        if self._event_mode and self.provides_derivatives:
+            self._leave_event_mode()      # fmi3GetOutputDerivatives is a Step Mode function
+        return super().output_derivative(name)
+
+    # -- stepping
+    def _terminated(self, fn: str, t: float) -> SimulationError:
+        said = "; ".join(self.fmu.messages[self._messages_seen:]) or "(the FMU logged nothing)"
+        self._messages_seen = len(self.fmu.messages)
+        return SimulationError(f"{self.fmu.name}: {fn} asked to terminate the simulation at t = {t!r} s: {said}")
+
+    def _event_iteration(self) -> None:
+        """fmi3UpdateDiscreteStates until the FMU needs no further update."""
+        for _ in range(MAX_EVENT_ITERATIONS):
+            if self._update_discrete_states(self._c, *self._update_out) > 1:
+                raise self._failed(f"fmi3UpdateDiscreteStates at t = {self.fmu.time!r} s", SimulationError)
+            if self._update_terminate.value:
+                raise self._terminated("fmi3UpdateDiscreteStates", self.fmu.time)
+            if not self._needs_update.value:
+                self._snap = None
+                return
+        raise SimulationError(f"{self.fmu.name}: fmi3UpdateDiscreteStates at t = {self.fmu.time!r} s still needs "
+                              f"another update after {MAX_EVENT_ITERATIONS} calls (an event iteration that does not "
+                              f"converge)")
+
+    def _leave_event_mode(self) -> None:
+        if self._inputs_in_event_mode:
+            self._event_iteration()
+            self._inputs_in_event_mode = False
+        if self._enter_step_mode(self._c) > 1:
+            raise self._failed(f"fmi3EnterStepMode at t = {self.fmu.time!r} s", SimulationError)
+        self._event_mode = False
+
+    def _do_step(self, t: float, h: float) -> None:
+        """fmi3DoStep from t over h, from Step Mode; where it says eventHandlingNeeded (in event
+        mode: an early return at an event, or an event at the step's end), the planned reads are
+        taken just before the event, and the event handled in Event Mode."""
+        if self._event_mode:
+            self._leave_event_mode()
+        self._snap = self._pre_snap = None
+        # fmi3False: a state before this point may be set again (bracketing, a rollback)
+        if self._fmi3DoStep(self._c, c_double(t), c_double(h), fmi3False, *self._step_out) > 1:
+            raise self._failed(f"fmi3DoStep from t = {t!r} s over {h!r} s", SimulationError)
+        self.fmu.time = self._last_successful_time.value if self._early_return.value else t + h
+        if self._terminate.value:
+            raise self._terminated(f"fmi3DoStep from t = {t!r} s", self.fmu.time)
+        if self._event_handling_needed.value and self.fmu.event_mode_used:
+            self._pre_snap = self._take_snapshot()
+            if self._enter_event_mode(self._c) > 1:
+                raise self._failed(f"fmi3EnterEventMode at t = {self.fmu.time!r} s", SimulationError)
+            self._event_mode = True
+            self._event_iteration()
+
+    def step(self, t: float, h: float) -> StepReport:
+        if self.native_events:
+            self._do_step(t, h)
+            return self._kernel_report(t) if self._pre_snap is not None or self._snapshot()[self._count_at] else QUIET
+        if self.indicators:
+            return self._indicator_step(t, h)
+        self._do_step(t, h)
+        # an event the FMU handled in Event Mode, or one it returned early at and handled itself
+        if self._pre_snap is not None or self.fmu.time < t + h:
+            return StepReport(later=(Event(self.fmu.time, self.name, EventKind.STATE),))
+        return QUIET
+
+    def get_state(self, reuse: "_FMUState | None" = None) -> "_FMUState":
+        """An owned snapshot (fmi3GetFMUState) with the mode it was taken in and the values before
+        the event the last step ended at."""
+        state = super().get_state(reuse)
+        state.event_mode, state.inputs_in_event_mode, state.pre = self._event_mode, self._inputs_in_event_mode, self._pre_snap
+        return state
+
+    def set_state(self, state: "_FMUState") -> None:
+        super().set_state(state)
+        self._event_mode, self._inputs_in_event_mode, self._pre_snap = state.event_mode, state.inputs_in_event_mode, state.pre
+
+
 class _FMUState:
-    """An FMU state the master owns: the FMU's buffer, a pointer to it made once, the time."""
-    __slots__ = ("buf", "ref", "time", "owned")
+    """An FMU state the master owns: the FMU's buffer, a pointer to it made once, the time, and for
+    FMI 3.0 the mode it was taken in (Event Mode or not), whether inputs were set in that Event
+    Mode, and the values just before the event the step that led to it ended at."""
+    __slots__ = ("buf", "ref", "time", "owned", "event_mode", "inputs_in_event_mode", "pre")
 
     def __init__(self):
         self.buf = fmi2FMUstate()
         self.ref = byref(self.buf)
         self.time, self.owned = 0.0, False
+        self.event_mode = self.inputs_in_event_mode = False
+        self.pre = None
 
 
 class BlockComponent(Component):
     held_outputs = True
+
+    @property
+    def reached(self) -> float:
+        return self.t
 
     def __init__(self, name: str, block: Block):
         self.name, self.block = name, block

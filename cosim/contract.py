@@ -44,6 +44,9 @@ class EventKind(enum.StrEnum):
     CROSSING = "crossing"
     TIME = "time"
     START = "start"
+    # an event a foreign FMI 3.0 FMU signalled by eventHandlingNeeded (or returned early at): it
+    # says that something happened, not what
+    STATE = "state event"
 
 
 class Event(NamedTuple):
