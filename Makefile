@@ -32,4 +32,4 @@ bench: fmus
 	$(PY) benchmarks/bench_fourbar.py
 
 clean:
-	rm -rf build out fmus/*.fmu .pytest_cache
+	rm -rf build out fmus/*.fmu fmus/fmi3 .pytest_cache

@@ -1,18 +1,23 @@
-"""``cosim build``: C sources -> FMI 2.0 Co-Simulation FMUs.
+"""``cosim build``: C sources -> FMI 2.0 and FMI 3.0 Co-Simulation FMUs.
 
-For each model folder (``plant_src/<plant>/`` with ``model.toml`` and ``model.c``) the build
+For each model folder (``plant_src/<plant>/`` with ``model.toml`` and ``model.c``) and each FMI
+version (:data:`FMI_VERSIONS`) the build
 
 1. reads the spec (:mod:`cosim.spec`) and generates ``model_spec.h``/``model_spec.c`` (sizes, value
-   references, the variable table, start values) and ``modelDescription.xml``;
-2. stages every source flat in ``sources/`` (shared frame and kernel from ``plant_src/common``,
-   the model, the generated files and the FMI 2.0 headers), which is what ``fmpy compile`` expects;
+   references, the variable table, start values) and ``modelDescription.xml`` of that version;
+2. stages every source flat in ``sources/`` (the shared frame core, that version's FMI functions
+   and for a plant the kernel from ``plant_src/common``, the model, the generated files and that
+   version's FMI headers), which is what ``fmpy compile`` expects (FMI 3.0 lists them in
+   ``sources/buildDescription.xml``, FMI 2.0 in the modelDescription);
 3. compiles them with ``-std=c99 -O2 -Wall -Wextra -Werror -fvisibility=hidden`` and links libm,
    so that a plain C host can ``dlopen(..., RTLD_NOW)`` the binary;
-4. zips ``fmus/<ModelName>.fmu``;
-5. for a plant, compiles its mechanics library ``fmus/<ModelName>.mechanics.so`` (:class:`MechanicsBuild`).
+4. zips ``fmus/<ModelName>.fmu`` (FMI 2.0) and ``fmus/fmi3/<ModelName>.fmu`` (FMI 3.0);
+5. for a plant, compiles its mechanics library ``fmus/<ModelName>.mechanics.so`` (:class:`MechanicsBuild`)
+   from the FMI 2.0 build, whose GUID it carries.
 
-The GUID is a hash of the spec, every source and the compiler flags: an FMU is rebuilt only when
-one of them changed, and a state or modelDescription from another build is refused.
+The GUID (FMI 3.0: the instantiationToken) is a hash of the FMI version, the spec, every source
+and the compiler flags: an FMU is rebuilt only when one of them changed, and a state or
+modelDescription from another build is refused.
 """
 from __future__ import annotations
 
@@ -34,17 +39,28 @@ from .spec import LAW_PARAMETERS, PREFIX, Spec, load_spec
 
 ROOT = Path(__file__).resolve().parent.parent
 FMU_DIR = ROOT / "fmus"
+FMI_VERSIONS = (2, 3)
 
 
-def find_fmu(name: str, near: Path | None = None) -> tuple[Path | None, str]:
+def fmu_path(out_dir: Path, model_name: str, fmi_version: int = 2) -> Path:
+    """Where the build puts a model's FMU of an FMI version: ``<out_dir>/<Model>.fmu`` for FMI 2.0,
+    ``<out_dir>/fmi3/<Model>.fmu`` for FMI 3.0."""
+    return (Path(out_dir) if fmi_version == 2 else Path(out_dir) / f"fmi{fmi_version}") / f"{model_name}.fmu"
+
+
+def find_fmu(name: str, near: Path | None = None, fmi_version: int = 2) -> tuple[Path | None, str]:
     """An FMU given as a path (absolute, relative, or relative to `near`) or as a model name in
-    fmus/; (None, the known model names) when there is none."""
-    for candidate in (Path(name), *((near / name,) if near else ()), FMU_DIR / f"{name}.fmu"):
+    fmus/ (FMI 2.0) or fmus/fmi3/ (FMI 3.0); (None, the known model names) when there is none."""
+    if fmi_version not in FMI_VERSIONS:
+        raise ValueError(f"fmi_version = {fmi_version!r}: the build makes FMI {' and '.join(map(str, FMI_VERSIONS))} FMUs")
+    named = fmu_path(FMU_DIR, name, fmi_version)
+    for candidate in (Path(name), *((near / name,) if near else ()), named):
         if candidate.suffix == ".fmu" and candidate.exists():
             return candidate, ""
-    return None, ", ".join(sorted(f.stem for f in FMU_DIR.glob("*.fmu"))) or "none: run `cosim build`"
+    return None, ", ".join(sorted(f.stem for f in named.parent.glob("*.fmu"))) or "none: run `cosim build`"
 COMMON = ROOT / "plant_src" / "common"
-FMI_HEADERS = ["fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"]
+FMI_HEADERS = {2: ["fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"],
+               3: ["fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"]}
 CFLAGS = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-fvisibility=hidden", "-fPIC", "-shared"]
 LIBS = ["-lm"]
 GENERATOR_VERSION = "1"
@@ -72,9 +88,13 @@ def model_dirs(*roots: Path) -> list[Path]:
     return found
 
 
-# the FMI frame (with the validation and messages it shares with the mechanics library) serves
-# every model; the nonsmooth kernel only plants
-FRAME_FILES = ["fmi2_frame.c", "model.h", "variables.c", "variables.h"]
+# The FMI frame serves every model: its core, shared by both FMI versions, and each version's FMI
+# functions over it, with the validation and messages it shares with the mechanics library; the
+# nonsmooth kernel only plants. A frame file not (yet) in plant_src/common is not staged, and a
+# version whose FMI functions are missing is not built (build_model).
+FRAME_CORE = ["frame.c", "frame.h"]
+FMI_FRAME = {2: "fmi2_frame.c", 3: "fmi3_frame.c"}
+FRAME_SHARED = ["model.h", "variables.c", "variables.h"]
 # a plant's mechanics library (MechanicsBuild), not part of its FMU
 MECHANICS_SOURCE = "mechanics_lib.c"
 MECHANICS_SUFFIX = ".mechanics.so"   # fmus/<Model><MECHANICS_SUFFIX>, read by cosim/mechanics.py
@@ -84,12 +104,15 @@ MECHANICS_SUFFIX = ".mechanics.so"   # fmus/<Model><MECHANICS_SUFFIX>, read by c
 MECHANICS_SHARED = ["variables.c", "contact_law.c"]
 
 
-def sources_of(model_dir: Path, kind: str) -> list[Path]:
-    """The shared frame (and for a plant the kernel) from plant_src/common, then the model's own."""
+def sources_of(model_dir: Path, kind: str, fmi_version: int = 2) -> list[Path]:
+    """The shared frame of FMI version `fmi_version` (and for a plant the kernel) from
+    plant_src/common, then the model's own."""
+    other_versions = {f for v, f in FMI_FRAME.items() if v != fmi_version}
     if kind == "plant":
-        common = [c for c in sorted(COMMON.glob("*.c")) if c.name != MECHANICS_SOURCE] + sorted(COMMON.glob("*.h"))
+        common = [c for c in sorted(COMMON.glob("*.c")) if c.name != MECHANICS_SOURCE and c.name not in other_versions]
+        common += sorted(COMMON.glob("*.h"))
     else:
-        common = [COMMON / f for f in FRAME_FILES]
+        common = [COMMON / f for f in [FMI_FRAME[fmi_version], *FRAME_CORE, *FRAME_SHARED] if (COMMON / f).exists()]
     own = sorted(model_dir.glob("*.c")) + sorted(model_dir.glob("*.h"))
     return common + own
 
@@ -100,12 +123,12 @@ COUNTER_FLAGS = ["-DCOSIM_COUNTERS"]
 STRICT_FLAGS = ["-O3", "-Wpedantic"]
 
 
-def compute_guid(spec_path: Path, sources: list[Path], extra_flags: list[str] = ()) -> str:
+def compute_guid(spec_path: Path, sources: list[Path], extra_flags: list[str] = (), fmi_version: int = 2) -> str:
     h = hashlib.sha256()
     generator = [Path(__file__).read_bytes(), *(Path(contract.__file__).with_name(f).read_bytes()
                                                  for f in ("spec.py", "contract.py"))]
-    for part in [GENERATOR_VERSION, " ".join(CFLAGS + list(extra_flags) + LIBS), spec_path.read_bytes(), *generator] + [
-            p.name.encode() + p.read_bytes() for p in sources]:
+    for part in [GENERATOR_VERSION, f"FMI {fmi_version}", " ".join(CFLAGS + list(extra_flags) + LIBS),
+                 spec_path.read_bytes(), *generator] + [p.name.encode() + p.read_bytes() for p in sources]:
         h.update(part if isinstance(part, bytes) else part.encode())
     return "{" + str(uuid.UUID(bytes=h.digest()[:16])) + "}"
 
@@ -125,7 +148,12 @@ def generate_header(spec: Spec, guid: str) -> str:
         f'#define MODEL_NAME "{spec.model_name}"',
         f"#define NQ {len(spec.coordinates)}", f"#define NC {len(spec.contacts)}", f"#define NU {len(spec.inputs)}",
         f"#define NR {n_of['Real']}", f"#define NZ {n_of['Integer']}", f"#define NB {n_of['Boolean']}",
-        f"#define NVARS {len(v)}", "",
+        f"#define NVARS {len(v)}",
+        "/* FMI 3.0's independent variable time: its value reference, after the spec's variables */",
+        "#define VR_TIME NVARS",
+        "/* 1: the model has events of its own (the kernel's), which FMI 3.0 can return early at and hand",
+        " * to Event Mode; 0: it defines neither model_event_pending nor model_handle_event */",
+        f"#define MODEL_HAS_EVENTS {1 if spec.kind == 'plant' else 0}", "",
         "/* index of each variable in the array of its type (r: Real, z: Integer, b: Boolean) */",
     ]
     lines += [f"#define {PREFIX[x.type]}{x.name} {x.index}" for x in v]
@@ -230,12 +258,69 @@ def _fmt(x, type_: str = "Real") -> str:
     return repr(float(x))
 
 
-def generate_model_description(spec: Spec, guid: str, source_files: list[str]) -> str:
-    units = sorted({x.unit for x in spec.variables if x.unit})
+# The parts of a modelDescription.xml that FMI 2.0 and FMI 3.0 write alike.
+
+def _units(spec: Spec, *more: str) -> list[str]:
+    """The units the variables (and `more`) use, each known to the build."""
+    units = sorted({x.unit for x in spec.variables if x.unit} | set(more))
     for u in units:
         if u not in UNITS:
             raise BuildError(f"{spec.path}: unit {u!r} is not known to the build (known: {', '.join(sorted(UNITS))})")
+    return units
+
+
+def _units_and_experiment(spec: Spec, units: list[str]) -> list[str]:
+    """UnitDefinitions, LogCategories and DefaultExperiment."""
+    out = ['  <UnitDefinitions>']
+    for u in units:
+        base = "".join(_attr(k, e) for k, e in UNITS[u].items())
+        out.append(f'    <Unit{_attr("name", u)}><BaseUnit{base}/></Unit>')
     exp = spec.experiment
+    return out + ['  </UnitDefinitions>',
+                  '  <LogCategories>',
+                  '    <Category name="logStatusError" description="errors: a sentence naming the variable and the fix"/>',
+                  '    <Category name="logStatusWarning" description="warnings"/>',
+                  '    <Category name="logCalls" description="every FMI call"/>',
+                  '  </LogCategories>',
+                  '  <DefaultExperiment' + _attr("startTime", exp.get("start", 0.0)) + _attr("stopTime", exp.get("stop"))
+                  + _attr("stepSize", exp.get("step")) + '/>']
+
+
+def _initial(x) -> str | None:
+    return {"parameter": "exact", "input": None, "output": "calculated"}[x.causality]
+
+
+def _variable_attributes(x) -> tuple[str, str]:
+    """A variable's attributes: (name to initial, those of its type: unit, start, min, max). A
+    calculated output has no start value."""
+    head = (f'{_attr("name", x.name)}{_attr("valueReference", x.vr)}{_attr("description", x.description or None)}'
+            f'{_attr("causality", x.causality)}{_attr("variability", x.variability)}{_attr("initial", _initial(x))}')
+    values = _attr("unit", x.unit) if x.type == "Real" else ""
+    if x.start is not None and _initial(x) != "calculated":
+        values += _attr("start", _fmt(x.start, x.type))
+    if x.min is not None and x.type != "Boolean":
+        values += _attr("min", _fmt(x.min, x.type))
+    if x.max is not None and x.type != "Boolean":
+        values += _attr("max", _fmt(x.max, x.type))
+    return head, values
+
+
+def _output_dependencies(spec: Spec, key) -> list[tuple[object, str]]:
+    """Each output with its dependencies attributes (on the inputs if it is a feedthrough output, on
+    none else), the variables named by `key` (FMI 2.0: index, FMI 3.0: value reference)."""
+    inputs = " ".join(str(key(x)) for x in spec.inputs)
+    out = []
+    for x in spec.variables:
+        if x.causality == "output":
+            deps = inputs if x.feedthrough else ""
+            kinds = " ".join("dependent" for _ in deps.split())
+            out.append((x, f' dependencies="{deps}"' + (f' dependenciesKind="{kinds}"' if kinds else "")))
+    return out
+
+
+def generate_model_description(spec: Spec, guid: str, source_files: list[str]) -> str:
+    """The FMI 2.0 modelDescription.xml; `source_files` go into <SourceFiles>."""
+    units = _units(spec)
     out = ['<?xml version="1.0" encoding="UTF-8"?>',
            '<fmiModelDescription fmiVersion="2.0"' + _attr("modelName", spec.model_name) + _attr("guid", guid)
            + _attr("description", spec.description) + ' generationTool="cosim build" variableNamingConvention="flat"'
@@ -245,48 +330,73 @@ def generate_model_description(spec: Spec, guid: str, source_files: list[str]) -
            + f' maxOutputDerivativeOrder="{1 if spec.kind == "plant" else 0}"'
            + ' canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false">',
            '    <SourceFiles>', *[f'      <File{_attr("name", f)}/>' for f in source_files], '    </SourceFiles>',
-           '  </CoSimulation>', '  <UnitDefinitions>']
-    for u in units:
-        base = "".join(_attr(k, e) for k, e in UNITS[u].items())
-        out.append(f'    <Unit{_attr("name", u)}><BaseUnit{base}/></Unit>')
-    out += ['  </UnitDefinitions>',
-            '  <LogCategories>',
-            '    <Category name="logStatusError" description="errors: a sentence naming the variable and the fix"/>',
-            '    <Category name="logStatusWarning" description="warnings"/>',
-            '    <Category name="logCalls" description="every FMI call"/>',
-            '  </LogCategories>',
-            '  <DefaultExperiment' + _attr("startTime", exp.get("start", 0.0)) + _attr("stopTime", exp.get("stop"))
-            + _attr("stepSize", exp.get("step")) + '/>']
+           '  </CoSimulation>', *_units_and_experiment(spec, units)]
     if spec.contacts:
-        out += contract.contacts_annotation([c["name"] for c in spec.contacts])
+        out += contract.contacts_annotation([c["name"] for c in spec.contacts], fmi_version=2)
     out += ['  <ModelVariables>']
     for x in spec.variables:
-        initial = {"parameter": "exact", "input": None, "output": "calculated"}[x.causality]
-        out.append(f'    <ScalarVariable{_attr("name", x.name)}{_attr("valueReference", x.vr)}'
-                   f'{_attr("description", x.description or None)}{_attr("causality", x.causality)}'
-                   f'{_attr("variability", x.variability)}{_attr("initial", initial)}>')
-        attrs = _attr("unit", x.unit) if x.type == "Real" else ""
-        if x.start is not None:
-            attrs += _attr("start", _fmt(x.start, x.type))
-        if x.min is not None and x.type != "Boolean":
-            attrs += _attr("min", _fmt(x.min, x.type))
-        if x.max is not None and x.type != "Boolean":
-            attrs += _attr("max", _fmt(x.max, x.type))
-        out += [f'      <{x.type}{attrs}/>', '    </ScalarVariable>']
+        head, values = _variable_attributes(x)
+        out += [f'    <ScalarVariable{head}>', f'      <{x.type}{values}/>', '    </ScalarVariable>']
     out.append('  </ModelVariables>')
     index = {x.name: i + 1 for i, x in enumerate(spec.variables)}
-    inputs = " ".join(str(index[x.name]) for x in spec.inputs)
-    outputs = [x for x in spec.variables if x.causality == "output"]
     out += ['  <ModelStructure>', '    <Outputs>']
-    for x in outputs:
-        deps = inputs if x.feedthrough else ""
-        kinds = " ".join("dependent" for _ in deps.split()) if deps else ""
-        out.append(f'      <Unknown index="{index[x.name]}" dependencies="{deps}"'
-                   + (f' dependenciesKind="{kinds}"' if kinds else "") + '/>')
+    dependencies = _output_dependencies(spec, lambda x: index[x.name])
+    out += [f'      <Unknown index="{index[x.name]}"{deps}/>' for x, deps in dependencies]
     out += ['    </Outputs>', '    <InitialUnknowns>']
-    out += [f'      <Unknown index="{index[x.name]}"/>' for x in outputs]
+    out += [f'      <Unknown index="{index[x.name]}"/>' for x, _ in dependencies]
     out += ['    </InitialUnknowns>', '  </ModelStructure>', '</fmiModelDescription>', '']
     return "\n".join(out)
+
+
+# FMI 3.0 names the types by their size; the spec's Integer is a C int, an fmi3Int32
+FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
+TIME_VARIABLE = "time"      # FMI 3.0's independent variable (value reference VR_TIME of model_spec.h)
+
+
+def generate_model_description_fmi3(spec: Spec, guid: str) -> str:
+    """The FMI 3.0 modelDescription.xml (FMI 3.0 lists the sources in buildDescription.xml:
+    :func:`generate_build_description`). A plant returns early at its events and hands them to
+    Event Mode; a controller has no events of its own to return at, and its Event Mode changes nothing."""
+    if any(x.name == TIME_VARIABLE for x in spec.variables):
+        raise BuildError(f"{spec.path}: a variable is named '{TIME_VARIABLE}', the name of FMI 3.0's independent "
+                         "variable: choose another name")
+    plant = spec.kind == "plant"
+    out = ['<?xml version="1.0" encoding="UTF-8"?>',
+           '<fmiModelDescription fmiVersion="3.0"' + _attr("modelName", spec.model_name)
+           + _attr("instantiationToken", guid) + _attr("description", spec.description)
+           + ' generationTool="cosim build" variableNamingConvention="flat">',
+           '  <CoSimulation' + _attr("modelIdentifier", spec.model_name)
+           + ' canHandleVariableCommunicationStepSize="true" canGetAndSetFMUState="true" canSerializeFMUState="true"'
+           + f' hasEventMode="true" mightReturnEarlyFromDoStep="{"true" if plant else "false"}"'
+           + ' providesIntermediateUpdate="false" canReturnEarlyAfterIntermediateUpdate="false"'
+           + f' maxOutputDerivativeOrder="{1 if plant else 0}" providesEvaluateDiscreteStates="false"/>',
+           *_units_and_experiment(spec, _units(spec, "s")),
+           '  <ModelVariables>',
+           f'    <Float64{_attr("name", TIME_VARIABLE)}{_attr("valueReference", len(spec.variables))}'
+           ' description="simulation time" causality="independent" variability="continuous" unit="s"/>']
+    for x in spec.variables:
+        head, values = _variable_attributes(x)
+        out.append(f'    <{FMI3_TYPES[x.type]}{head}{values}/>')
+    out += ['  </ModelVariables>', '  <ModelStructure>']
+    dependencies = _output_dependencies(spec, lambda x: x.vr)
+    out += [f'    <Output valueReference="{x.vr}"{deps}/>' for x, deps in dependencies]
+    out += [f'    <InitialUnknown valueReference="{x.vr}"/>' for x, _ in dependencies]
+    out.append('  </ModelStructure>')
+    if spec.contacts:
+        out += contract.contacts_annotation([c["name"] for c in spec.contacts], fmi_version=3)
+    return "\n".join(out + ['</fmiModelDescription>', ''])
+
+
+def generate_build_description(spec: Spec, source_files: list[str]) -> str:
+    """FMI 3.0's sources/buildDescription.xml: the C files `fmpy compile` (or any importer) builds
+    the binary from, in C99, with libm, which the platform provides."""
+    return "\n".join(['<?xml version="1.0" encoding="UTF-8"?>', '<fmiBuildDescription fmiVersion="3.0">',
+                      f'  <BuildConfiguration{_attr("modelIdentifier", spec.model_name)}>',
+                      '    <SourceFileSet language="C99">',
+                      *[f'      <SourceFile{_attr("name", f)}/>' for f in source_files],
+                      '    </SourceFileSet>',
+                      '    <Library name="m" external="true" description="the C math library (libm)"/>',
+                      '  </BuildConfiguration>', '</fmiBuildDescription>', ''])
 
 
 # ---------------------------------------------------------------- compile and package
@@ -305,75 +415,115 @@ def _unique_temporary(target: Path) -> Path:
     return target.with_name(f".{target.name}.{os.getpid()}.{uuid.uuid4().hex[:12]}.tmp")
 
 
+@dataclass
+class FmuBuild:
+    """One FMU of a model: its FMI version, staged sources, GUID (FMI 3.0: instantiationToken), path,
+    and whether the FMU there is of this build already."""
+    fmi_version: int
+    sources: list[Path]
+    guid: str
+    fmu: Path
+    current: bool
+
+
+def buildable_versions(fmi_versions: tuple[int, ...] = FMI_VERSIONS) -> list[int]:
+    """The versions of `fmi_versions` whose FMI functions (:data:`FMI_FRAME`) plant_src/common holds."""
+    return [v for v in fmi_versions if (COMMON / FMI_FRAME[v]).exists()]
+
+
+# the folder of binaries/ for this platform, per FMI version (FMI 3.0 names it by the platform tuple)
+BINARY_FOLDER = {2: fmpy.platform, 3: fmpy.platform_tuple}
+
+
 def build_model(model_dir: Path, out_dir: Path, build_root: Path | None = None, force: bool = False,
-                extra_flags: list[str] = ()) -> tuple[Path, tuple[Path, ...]]:
-    """Builds one model folder; returns (fmu path, the files it rebuilt: the FMU and/or a plant's
-    mechanics library, empty when both were up to date). ``extra_flags`` follow CFLAGS
-    (:data:`COUNTER_FLAGS`, :data:`STRICT_FLAGS`) and change the GUID. The sources are staged in
-    a directory of this build's own under ``build_root`` (default ``build/``), removed afterwards,
-    so that two builds of one model at the same time do not write into each other's."""
-    model_dir = Path(model_dir)
+                extra_flags: list[str] = (), fmi_versions: tuple[int, ...] = FMI_VERSIONS) -> tuple[Path, tuple[Path, ...]]:
+    """Builds one model folder in each FMI version of `fmi_versions` (:func:`fmu_path` says where);
+    returns (the FMU of the first version, the files it rebuilt: FMUs and/or a plant's mechanics
+    library, which goes with the FMI 2.0 FMU, empty when all were up to date). A version whose FMI
+    functions (:data:`FMI_FRAME`) plant_src/common does not hold is not built. ``extra_flags``
+    follow CFLAGS (:data:`COUNTER_FLAGS`, :data:`STRICT_FLAGS`) and change the GUID. The sources
+    are staged in a directory of this build's own under ``build_root`` (default ``build/``),
+    removed afterwards, so that two builds of one model at the same time do not write into each other's."""
+    model_dir, out_dir = Path(model_dir), Path(out_dir)
     spec = load_spec(model_dir / "model.toml")
-    sources = sources_of(model_dir, spec.kind)
-    guid = compute_guid(spec.path, sources, extra_flags)
     out_dir.mkdir(parents=True, exist_ok=True)
-    fmu = out_dir / f"{spec.model_name}.fmu"
-    mechanics = mechanics_build(spec, guid, out_dir, extra_flags) if spec.kind == "plant" else None
-    fmu_current = not force and fmu.exists() and fmu_guid(fmu) == guid
-    mechanics_current = mechanics is None or not force and mechanics.current()
-    if fmu_current and mechanics_current:
-        return fmu, ()
+    builds = []
+    for version in buildable_versions(fmi_versions):
+        sources = sources_of(model_dir, spec.kind, version)
+        guid = compute_guid(spec.path, sources, extra_flags, version)
+        fmu = fmu_path(out_dir, spec.model_name, version)
+        builds.append(FmuBuild(version, sources, guid, fmu, not force and fmu.exists() and fmu_guid(fmu) == guid))
+    if not builds:
+        raise BuildError(f"{spec.model_name}: plant_src/common has the FMI functions of none of FMI "
+                         f"{', '.join(map(str, fmi_versions))} ({', '.join(FMI_FRAME[v] for v in fmi_versions)})")
+    fmi2 = next((b for b in builds if b.fmi_version == 2), None)
+    mechanics = mechanics_build(spec, fmi2.guid, out_dir, extra_flags) if spec.kind == "plant" and fmi2 else None
+    if mechanics is not None and not force and mechanics.current():
+        mechanics = None
+    if all(b.current for b in builds) and mechanics is None:
+        return builds[0].fmu, ()
     build_root = build_root or ROOT / "build"
     build_root.mkdir(parents=True, exist_ok=True)
     stage = Path(tempfile.mkdtemp(prefix=f"{spec.model_name}-", dir=build_root))
+    rebuilt = ()
     try:
-        rebuilt = _stage_and_compile(spec, model_dir, sources, guid, stage, fmu, fmu_current,
-                                     None if mechanics_current else mechanics, extra_flags)
+        for b in builds:
+            with_mechanics = mechanics if b is fmi2 else None
+            if not b.current or with_mechanics:
+                rebuilt += _stage_and_compile(spec, model_dir, b, stage / f"fmi{b.fmi_version}", with_mechanics,
+                                              extra_flags)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
-    return fmu, rebuilt
+    return builds[0].fmu, rebuilt
 
 
-def _stage_and_compile(spec: Spec, model_dir: Path, sources: list[Path], guid: str, stage: Path, fmu: Path,
-                       fmu_current: bool, mechanics: MechanicsBuild | None, extra_flags: list[str]) -> tuple[Path, ...]:
+def _stage_and_compile(spec: Spec, model_dir: Path, build: FmuBuild, stage: Path, mechanics: MechanicsBuild | None,
+                       extra_flags: list[str]) -> tuple[Path, ...]:
     """Stages the sources in ``stage/sources``, compiles the mechanics library (if given) and the
     FMU (unless current); returns the files written."""
     src = stage / "sources"
     src.mkdir(parents=True)
-    for p in sources:
+    for p in build.sources:
         if (src / p.name).exists():
             raise BuildError(f"{spec.model_name}: {p} has the same name as a shared source in plant_src/common")
         shutil.copy2(p, src / p.name)
     fmpy_c = Path(fmpy.__file__).parent / "c-code"
-    for h in FMI_HEADERS:
+    for h in FMI_HEADERS[build.fmi_version]:
         shutil.copy2(fmpy_c / h, src / h)
-    (src / "model_spec.h").write_text(generate_header(spec, guid))
+    (src / "model_spec.h").write_text(generate_header(spec, build.guid))
     (src / "contract.h").write_text(contract.c_header())
-    (src / "model_spec.c").write_text(generate_tables(spec, guid))
+    (src / "model_spec.c").write_text(generate_tables(spec, build.guid))
     rebuilt = ()
     if mechanics is not None:
-        mechanics.compile(src, [src / p.name for p in sources if p.parent == model_dir and p.suffix == ".c"])
+        mechanics.compile(src, [src / p.name for p in build.sources if p.parent == model_dir and p.suffix == ".c"])
         rebuilt += (mechanics.path,)
-    if fmu_current:
+    if build.current:
         return rebuilt
     c_files = sorted(p.name for p in src.glob("*.c"))
-    (stage / "modelDescription.xml").write_text(generate_model_description(spec, guid, c_files))
-    binary = stage / "binaries" / fmpy.platform / f"{spec.model_name}.so"
+    if build.fmi_version == 2:
+        description = generate_model_description(spec, build.guid, c_files)
+    else:
+        description = generate_model_description_fmi3(spec, build.guid)
+        (src / "buildDescription.xml").write_text(generate_build_description(spec, c_files))
+    (stage / "modelDescription.xml").write_text(description)
+    binary = stage / "binaries" / BINARY_FOLDER[build.fmi_version] / f"{spec.model_name}.so"
     binary.parent.mkdir(parents=True)
     cmd = ["cc", *CFLAGS, *extra_flags, "-I", str(src), *[str(src / f) for f in c_files], "-o", str(binary), *LIBS]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
-        raise BuildError(f"{spec.model_name} ({model_dir}): the C compiler failed:\n{proc.stderr.strip()}")
-    tmp = _unique_temporary(fmu)
+        raise BuildError(f"{spec.model_name} ({model_dir}, FMI {build.fmi_version}.0): the C compiler failed:\n"
+                         f"{proc.stderr.strip()}")
+    build.fmu.parent.mkdir(parents=True, exist_ok=True)
+    tmp = _unique_temporary(build.fmu)
     try:
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
             for p in sorted(stage.rglob("*")):
                 if p.is_file():
                     z.write(p, p.relative_to(stage).as_posix())
-        tmp.replace(fmu)
+        tmp.replace(build.fmu)
     finally:
         tmp.unlink(missing_ok=True)
-    return (fmu, *rebuilt)
+    return (build.fmu, *rebuilt)
 
 
 @dataclass
@@ -418,17 +568,21 @@ def mechanics_build(spec: Spec, guid: str, out_dir: Path, extra_flags: list[str]
 
 
 def build_all(roots: list[Path] | None = None, out_dir: Path | None = None, force: bool = False, log=print,
-              extra_flags: list[str] = ()) -> list[Path]:
-    """Builds every model below ``roots`` (default: ``plant_src`` and ``controllers``) into ``out_dir``."""
+              extra_flags: list[str] = (), fmi_versions: tuple[int, ...] = FMI_VERSIONS) -> list[Path]:
+    """Builds every model below ``roots`` (default: ``plant_src`` and ``controllers``) into ``out_dir``
+    in each of `fmi_versions`; returns each model's FMU of the first version (:func:`fmu_path`
+    finds the others). Logs the files rebuilt, or the FMUs that were up to date."""
     roots = roots or [ROOT / "plant_src", ROOT / "controllers"]
     out_dir = out_dir or FMU_DIR
     build_root = ROOT / "build" / ("-".join(f.strip("-") for f in extra_flags) or ".")
     built = []
     shown = lambda p: p.relative_to(out_dir.parent) if p.is_relative_to(out_dir.parent) else p
     for d in model_dirs(*roots):
-        fmu, rebuilt = build_model(d, out_dir, build_root=build_root, force=force, extra_flags=extra_flags)
+        fmu, rebuilt = build_model(d, out_dir, build_root=build_root, force=force, extra_flags=extra_flags,
+                                   fmi_versions=fmi_versions)
         if log:
-            for line in [f"built: {shown(p)}" for p in rebuilt] or [f"up to date: {shown(fmu)}"]:
+            current = [fmu_path(out_dir, fmu.stem, v) for v in buildable_versions(fmi_versions)]
+            for line in [f"built: {shown(p)}" for p in rebuilt] or [f"up to date: {shown(p)}" for p in current]:
                 log(line)
         built.append(fmu)
     return built

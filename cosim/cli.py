@@ -1,6 +1,7 @@
 """The ``cosim`` command line; each command is a thin layer over the API of the same name.
 
-    cosim build [--force] [--out DIR] [--counters] [DIR ...]   C sources -> fmus/*.fmu (cosim.build.build_all)
+    cosim build [--force] [--out DIR] [--counters] [DIR ...]   C sources -> fmus/*.fmu (FMI 2.0) and
+                                          fmus/fmi3/*.fmu (FMI 3.0) (cosim.build.build_all)
     cosim list                            FMUs, their variables, and the scenarios
     cosim run SCENARIO [options]          a scenario: CSV, plots, checks (cosim.scenario.Scenario)
     cosim check SCENARIO [--variant V]    run a scenario's checks; exit 0 only if all hold
@@ -260,10 +261,11 @@ def cmd_demo(args) -> int:
 def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="cosim", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("build", help="compile plant_src/ and controllers/ into fmus/*.fmu")
+    p = sub.add_parser("build", help="compile plant_src/ and controllers/ into fmus/*.fmu (FMI 2.0) and "
+                                      "fmus/fmi3/*.fmu (FMI 3.0)")
     p.add_argument("dirs", nargs="*", help="folders holding model folders (default: plant_src controllers)")
     p.add_argument("--force", action="store_true", help="rebuild even if up to date")
-    p.add_argument("--out", metavar="DIR", help="folder of the FMUs (default: fmus/)")
+    p.add_argument("--out", metavar="DIR", help="folder of the FMUs (default: fmus/; FMI 3.0 in its fmi3/)")
     p.add_argument("--counters", action="store_true",
                    help="count the kernel's work (cosim_counters; for benchmarks, never for shipping)")
     p.set_defaults(func=cmd_build)

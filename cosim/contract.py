@@ -184,22 +184,32 @@ def contacts_in(mask: int, names: tuple[str, ...]) -> list[str]:
 
 
 # The contacts of a plant, in the order of the bits of its masks, travel in the modelDescription
-# as a vendor annotation (FMI 2.0 Sec. 2.2.6): <Tool name="cosim"><Contacts><Contact name="floor"/>
+# as a vendor annotation: FMI 2.0 (Sec. 2.2.6) <VendorAnnotations><Tool name="cosim"><Contacts>
+# <Contact name="floor"/>, FMI 3.0 (its schema's fmi3Annotations, type = the tool's name)
+# <Annotations><Annotation type="cosim"><Contacts>...
 ANNOTATION_TOOL = "cosim"
+# per FMI version: the element of the annotations, the element of one tool's, and its attribute
+# that names the tool
+ANNOTATION_ELEMENTS = {2: ("VendorAnnotations", "Tool", "name"), 3: ("Annotations", "Annotation", "type")}
 
 
-def contacts_annotation(names: list[str]) -> list[str]:
-    """The lines of modelDescription.xml that name a plant's contacts (inside fmiModelDescription)."""
-    return ["  <VendorAnnotations>", f'    <Tool name="{ANNOTATION_TOOL}">', "      <Contacts>",
-            *(f"        <Contact name={quoteattr(n)}/>" for n in names), "      </Contacts>", "    </Tool>",
-            "  </VendorAnnotations>"]
+def contacts_annotation(names: list[str], fmi_version: int = 2) -> list[str]:
+    """The lines of modelDescription.xml that name a plant's contacts (inside fmiModelDescription:
+    FMI 2.0 writes them after DefaultExperiment, FMI 3.0 last)."""
+    outer, element, attribute = ANNOTATION_ELEMENTS[fmi_version]
+    return [f"  <{outer}>", f'    <{element} {attribute}="{ANNOTATION_TOOL}">', "      <Contacts>",
+            *(f"        <Contact name={quoteattr(n)}/>" for n in names), "      </Contacts>", f"    </{element}>",
+            f"  </{outer}>"]
 
 
 def read_contacts(model_description: Path) -> tuple[str, ...]:
-    """The contact names a plant FMU's modelDescription.xml declares (empty if none)."""
+    """The contact names a plant FMU's modelDescription.xml (FMI 2.0 or 3.0) declares (empty if none)."""
     root = ET.parse(model_description).getroot()
-    tool = root.find(f"VendorAnnotations/Tool[@name='{ANNOTATION_TOOL}']")
-    return tuple(c.get("name") for c in tool.iterfind("Contacts/Contact")) if tool is not None else ()
+    for outer, element, attribute in ANNOTATION_ELEMENTS.values():
+        tool = root.find(f"{outer}/{element}[@{attribute}='{ANNOTATION_TOOL}']")
+        if tool is not None:
+            return tuple(c.get("name") for c in tool.iterfind("Contacts/Contact"))
+    return ()
 
 
 # the prefix of each type's index macros in model_spec.h (V_x: r[V_x], Z_x: z[Z_x], B_x: b[B_x])
