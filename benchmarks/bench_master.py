@@ -18,6 +18,16 @@ in this one process, and is printed next to an agreement figure.
    grid; target: located / fixed-grid run <= 1.2.
 3. arm_cyclic_pdplus at the commit before the event contract (``--baseline``, a git worktree with
    its own FMUs) and in this tree, each run in a fresh process, interleaved; target: half the time.
+4. FMI 3 early return: scenarios/billiard_pentagon.toml, scenarios/juggler1d_deadbeat.toml and
+   scenarios/arm_cyclic_pdplus.toml, each as it is (FMI 2.0: roll back to the event, step to it)
+   and as its ``fmi3`` variant (FMI 3.0: the plant returns early at its events, handled in event
+   mode). Per run: the plant's located events, the master's rollbacks, the plant's doStep calls
+   (its component's step counted) and those retaken per located event (from a start it had
+   already stepped from: a rollback's re-step), and from counter builds of the plants
+   (cosim.build.COUNTER_FLAGS, in build/bench_master/counters) the integrator trial steps computed
+   and replayed per located event; then the wall time FMI 3 / FMI 2 (median of interleaved runs,
+   the FMUs instantiated once in a pool) beside max |t3 - t2| over the plant's event times.
+   Target: no re-integration in the FMI 3 path (no rollback, no doStep retaken, no replayed trial).
 
     .venv/bin/python benchmarks/bench_master.py             # builds the FMUs first if needed
     .venv/bin/python benchmarks/bench_master.py --repeat 9
@@ -26,21 +36,25 @@ in this one process, and is printed next to an agreement figure.
 from __future__ import annotations
 
 import argparse
+import copy
 import os
 import statistics
 import subprocess
 import sys
 import tempfile
+from ctypes import c_longlong, c_void_p
 from pathlib import Path
 
 import fmpy
 import numpy as np
 
-from cosim.build import build_all
+from cosim.build import COUNTER_FLAGS, build_all, build_model, fmu_path, model_dirs
 from cosim.components import FMUComponent
+from cosim.contract import KERNEL_COUNTERS, EventKind
 from cosim.fmu import FMU
 from cosim.master import Master
 from cosim.scenario import Scenario
+from cosim.spec import load_spec
 
 from _common import (ROOT, BaselineUnavailable, baseline_tree, compile_step_host, interleaved, run_step_host,
                      step_host_command)
@@ -171,6 +185,140 @@ def baseline_section(commit: str, repeat: int) -> None:
     print(f"   this tree / {commit}: {med['this tree'] / med[commit]:.2f} (target <= 0.5)")
 
 
+# ---------------------------------------------------------------- 4. FMI 3 early return
+
+FMI3_SCENARIOS = ("billiard_pentagon", "juggler1d_deadbeat", "arm_cyclic_pdplus")
+KERNEL_EVENTS = (EventKind.IMPACT, EventKind.CLOSED, EventKind.DETACHED)
+COUNTER_DIR = ROOT / "build" / "bench_master" / "counters"
+COUNTER_NAMES = [name for name, _ in KERNEL_COUNTERS]
+
+
+def plant_folders() -> dict[str, Path]:
+    """Model name -> folder of every plant of plant_src/."""
+    specs = {d: load_spec(d / "model.toml") for d in model_dirs(ROOT / "plant_src")}
+    return {spec.model_name: d for d, spec in specs.items() if spec.kind == "plant"}
+
+
+def with_fmus(sc: Scenario, paths: dict[str, Path]) -> Scenario:
+    """A copy of the scenario whose components `paths` names (component -> .fmu) use those FMUs."""
+    out = copy.copy(sc)
+    out.component_specs = {name: ({**spec, "fmu": str(paths[name])} if name in paths else spec, params)
+                           for name, (spec, params) in sc.component_specs.items()}
+    return out
+
+
+def kernel_event_times(r, plants: list[str]) -> list[float]:
+    """The instants of the plants' impacts, closings and detachments in the result's event log."""
+    return sorted({e.t for e in r.events if e.component in plants and e.kind in KERNEL_EVENTS})
+
+
+def counted_run(sc: Scenario, plants: list[str]):
+    """One run with the plants' doStep calls counted (their components' step wrapped) and, where the
+    plants' FMUs are counter builds, their kernel counters after it (None where cosim_counters is
+    not exported): (result, (doStep calls, those from a start already stepped from), counters by
+    name or None)."""
+    master = sc.master()
+    starts = []
+    for name in plants:
+        comp = master.components[name]
+
+        def step(t, h, _step=comp.step):
+            starts.append(t)
+            return _step(t, h)
+        comp.step = step
+    try:
+        r = master.run(sc.start, sc.stop)
+        counters = {}
+        for name in plants:      # fresh instances: the counters count since instantiation
+            slave = master.components[name].fmu.slave
+            fn = getattr(slave.dll, "cosim_counters", None)
+            if fn is None:
+                counters = None
+                break
+            buf = (c_longlong * len(COUNTER_NAMES))()
+            if fn(c_void_p(slave.component), buf, len(COUNTER_NAMES)) != len(COUNTER_NAMES):
+                raise RuntimeError(f"{name}: cosim_counters does not give the {len(COUNTER_NAMES)} counters of "
+                                   f"cosim.contract.KERNEL_COUNTERS")
+            for k, x in zip(COUNTER_NAMES, buf):
+                counters[k] = counters.get(k, 0) + x
+        return r, (len(starts), len(starts) - len(set(starts))), counters
+    finally:
+        for c in master.components.values():
+            c.close()
+
+
+def counter_build(sc: Scenario, plants: list[str], folders: dict[str, Path]) -> dict[str, Path]:
+    """Component -> counter build of its plant (both FMI versions built, in COUNTER_DIR), the FMI
+    version the scenario asks."""
+    paths = {}
+    for name in plants:
+        spec = sc.component_specs[name][0]
+        build_model(folders[spec["fmu"]], COUNTER_DIR, build_root=COUNTER_DIR / "stage", extra_flags=COUNTER_FLAGS)
+        paths[name] = fmu_path(COUNTER_DIR, spec["fmu"], spec.get("fmi", 2))
+    return paths
+
+
+def fmi3_section(repeat: int) -> None:
+    """Each scenario in FMI 2.0 (rollback to the event) and as its fmi3 variant (early return)."""
+    folders = plant_folders()
+    print(f"\n4. FMI 3 early return against FMI 2 rollback: Scenario(path) and Scenario(path, \"fmi3\"); wall "
+          f"time median of {repeat} interleaved runs (FMUs instantiated once); per located event of the plant: "
+          f"its doStep calls, and the kernel's trial steps computed and replayed (counter builds)")
+    print(f"   {'scenario':20s} {'FMI':>3s} {'events':>6s} {'steps':>6s} {'rollbacks':>9s} {'doSteps':>7s} "
+          f"{'retaken/ev':>10s} {'trials/ev':>9s} {'replayed/ev':>11s} {'median [s]':>10s}")
+    print("   (doSteps: the plant's; retaken: those from a start it had already stepped from, a rollback's re-step)")
+    missed, unmeasured = [], []
+    for stem in FMI3_SCENARIOS:
+        path = ROOT / "scenarios" / f"{stem}.toml"
+        variants, plants, counted, pools, failed = {}, {}, {}, {}, {}
+        for v, variant in ((2, None), (3, "fmi3")):
+            try:
+                sc = Scenario(path, variant)
+                plants[v] = [n for n, (spec, _) in sc.component_specs.items() if spec.get("fmu") in folders]
+                counted[v] = counted_run(with_fmus(sc, counter_build(sc, plants[v], folders)), plants[v])
+                pools[v] = {}
+                sc.run(pools[v])               # fills the pool: the timed runs reuse its FMUs
+                variants[v] = sc
+            except Exception as err:           # the variant not runnable (yet): say why, go on
+                failed[v] = f"{type(err).__name__}: {err}"
+        times = interleaved({v: (lambda sc=sc, v=v: sc.run(pools[v])) for v, sc in variants.items()}, repeat)
+        for pool in pools.values():
+            for fmu in pool.values():
+                fmu.close()
+        event_times = {}
+        for v in (2, 3):
+            if v in failed:
+                print(f"   {stem:20s} {v:3d} not run: {failed[v]}")
+                unmeasured.append(f"{stem}, FMI {v}")
+                continue
+            r, (do_steps, retaken), counters = counted[v]
+            t_med, [*_, last] = times[v]
+            ev = event_times[v] = kernel_event_times(last, plants[v])
+            n = max(len(ev), 1)
+            if counters is None:
+                trials = replayed = "n/a"
+                unmeasured.append(f"{stem}, FMI {v}: the counter build exports no cosim_counters")
+            else:
+                trials, replayed = f"{counters['trials'] / n:.1f}", f"{counters['replayed'] / n:.2f}"
+            same = ev == kernel_event_times(r, plants[v])
+            print(f"   {stem:20s} {v:3d} {len(ev):6d} {last.steps:6d} {last.rollbacks:9d} {do_steps:7d} "
+                  f"{retaken / n:10.2f} {trials:>9s} {replayed:>11s} {t_med:10.3f}"
+                  + ("" if same else "  (the counter build's event times differ!)"))
+            if v == 3 and (last.rollbacks or retaken or (counters is not None and counters["replayed"])):
+                missed.append(f"{stem}: {last.rollbacks} rollbacks, {retaken} doSteps retaken, "
+                              f"{counters['replayed'] if counters else '?'} replayed trial steps")
+        if len(event_times) < 2:
+            continue
+        e2, e3 = event_times[2], event_times[3]
+        agreement = (f"max |t3 - t2| = {max((abs(a - b) for a, b in zip(e2, e3)), default=0.0):.1e} s over "
+                     f"{len(e2)} events" if len(e2) == len(e3) else
+                     f"the event counts differ: {len(e2)} (FMI 2) and {len(e3)} (FMI 3)")
+        print(f"   {stem:20s} FMI 3 / FMI 2 wall time {times[3][0] / times[2][0]:.2f}; {agreement}")
+    verdict = "missed: " + "; ".join(missed) if missed else "met" if not unmeasured else "not measured everywhere"
+    print(f"   target: no re-integration in the FMI 3 path (0 rollbacks, 0 doSteps retaken, 0 replayed trial steps): "
+          f"{verdict}"
+          + (f" (not measured: {'; '.join(unmeasured)})" if unmeasured else ""))
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, help="runs of each contestant (default 5, 1 with --quick)")
@@ -185,6 +333,7 @@ def main():
     scenario_section(repeat)
     if args.baseline:
         baseline_section(args.baseline, repeat)
+    fmi3_section(repeat)
 
 
 if __name__ == "__main__":
