@@ -13,10 +13,13 @@ the outputs it reads depend on, the feeds into sampled inputs last; output deriv
 forwarded to consumers that interpolate their inputs. A block computes its outputs once per point
 (an input it samples acts from the next point on), and again after an event point.
 
-Our plant FMUs process an event that falls on the end of a step within that step, so at the event
-point the plant is in its post-event state; the sample before the event shows the pre-impact
-velocities ``*_pre`` (:data:`cosim.contract.PRE_SUFFIX`) in place of the velocities, and the
-blocks' outputs and everyone's inputs as they acted up to the event. An event within
+A component that returns early at its events (an FMI 3 FMU in event mode,
+:attr:`Component.returns_early`) is stepped first: where it stops at an event the policy locates,
+the others step only that far, and nothing is rolled back. Our FMI 2 plants process an event that
+falls on the end of a step within that step, so at the event point a plant is in its post-event
+state in either version; the sample before the event shows what each component had just before it
+(:meth:`Component.pre_reader`: an FMI 3 FMU's values before event mode, an FMI 2 plant's
+pre-impact velocities), and the blocks' outputs and everyone's inputs as they acted up to the event. An event within
 ``coincidence_tol`` of a time event is the same event point: the controller sees both at once.
 An event at the very start of a step (new inputs that pull a closed contact open it at once) is
 an event point at that communication point: the blocks react there, seeing the plant as it is at
@@ -35,7 +38,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .components import QUIET, Component, StepReport
-from .contract import IMPACT_COUNT, LAST_TIME, PRE_SUFFIX, Event, EventKind
+from .contract import IMPACT_COUNT, LAST_TIME, Event, EventKind
 from .errors import ConfigError, SimulationError
 
 
@@ -155,7 +158,7 @@ class _Recorder:
     start: int
     stop: int
     read: object
-    read_pre: object       # the same, with the pre-impact velocities
+    read_pre: object       # the same, just before the events at this point
     held: bool             # a block: before an event, its record is what it held since the last sample
 
 
@@ -197,6 +200,8 @@ class Master:
         self._blocks = [c for c in components.values() if c.held_outputs]     # they see every event point
         self._quiet = [QUIET] * len(components)         # the reports of a step without events
         self._timed = [c for c in components.values() if c.announces_time_events] if time_events else []
+        self._early: list[Component] = []          # the components that return early, set by run()
+        self._early_saved: dict = {}
 
     # ------------------------------------------------------------ checks
     def _component(self, name: str, key: str) -> Component:
@@ -246,8 +251,7 @@ class Master:
         recorders, start = [], 0
         for comp, (names, pos) in groups.items():
             c = self.components[comp]
-            pre = [n + PRE_SUFFIX if n + PRE_SUFFIX in c.outputs else n for n in names]
-            recorders.append(_Recorder(c, pos, start, start + len(pos), c.reader(names), c.reader(pre), c.held_outputs))
+            recorders.append(_Recorder(c, pos, start, start + len(pos), c.reader(names), c.pre_reader(names), c.held_outputs))
             start += len(pos)
         return recorders
 
@@ -311,9 +315,9 @@ class Master:
 
     def _row(self, struck: set[str] = frozenset(), previous: list[float] | None = None) -> list[float]:
         """The recorded signals now, in the recorders' order (run() puts the columns in the
-        record's order at the end). For the sample before an event (`previous` given): a plant
-        struck at this point shows its pre-impact velocities, and a block what it held since the
-        previous sample, which is what acted up to the event."""
+        record's order at the end). For the sample before an event (`previous` given): a component
+        with an event at this point shows what it had just before it, and a block what it held since
+        the previous sample, which is what acted up to the event."""
         row = []
         for rec in self._recorders:
             if previous is not None and rec.held:
@@ -342,8 +346,7 @@ class Master:
         at_end = [e for e in events if e.t >= t - self.coincidence_tol]
         self._last_located.update((e.component, t) for e in at_end)
         if self.record_pre_events:
-            struck = {e.component for e in at_end if e.kind == EventKind.IMPACT}
-            self._sample(t, BEFORE, self._row(struck, self._rows[-1]))
+            self._sample(t, BEFORE, self._row({e.component for e in at_end}, self._rows[-1]))
         self.exchange()
         self._react(t, events)
         self._sample(t, AFTER)
@@ -372,9 +375,36 @@ class Master:
         # the same test as the filter above at the next point: an event merged here is not announced again
         return t_min, [Event(t_min, name, EventKind.TIME) for te, name in found if te <= t_min + eps]
 
-    def _step(self, t: float, t_end: float) -> list[StepReport]:
+    def _step(self, t: float, t_end: float) -> tuple[float, list[StepReport]]:
+        """Every component from t towards t_end; returns where they all are and their reports. The
+        components that return early step first, and one that stops at an event the policy locates
+        brings the end to it (another one of them stepped past it goes back and steps to it)."""
         self.steps += 1
-        return [c.step(t, t_end - t) for c in self.components.values()]
+        comps = self.components.values()
+        if not self._early:
+            return t_end, [c.step(t, t_end - t) for c in comps]
+        reports = {}
+        for i, c in enumerate(self._early):
+            reports[c.name] = self._step_early(c, t, t_end)
+            if c.reached < t_end:
+                t_end = c.reached
+                for d in self._early[:i]:
+                    if d.reached > t_end:
+                        d.set_state(self._early_saved[d.name])
+                        self.rollbacks += 1
+                        reports[d.name] = self._step_early(d, t, t_end)
+        if t_end > t:
+            for c in comps:
+                if not c.returns_early:
+                    reports[c.name] = c.step(t, t_end - t)
+        return t_end, [reports.get(c.name, QUIET) for c in comps]
+
+    def _step_early(self, c: Component, t: float, t_end: float) -> StepReport:
+        """An early-returning component from t towards t_end: on past the events the policy steps over."""
+        report = c.step(t, t_end - t)
+        while c.reached < t_end and not (c.locating and any(self._stops(c, e) for e in report.later)):
+            report = _merged(report, c.step(c.reached, t_end - c.reached))
+        return report
 
     def _save(self, reuse: list | None = None) -> list:
         """Every component's state; `reuse`, states the caller owns and no longer needs, are
@@ -389,10 +419,15 @@ class Master:
         for c, s in zip(self.components.values(), saved):
             c.free_state(s)
 
+    def _stops(self, c: Component, e: Event) -> bool:
+        """Whether the policy locates event e of component c: all but those closer than
+        min_event_interval to its previous located one, except the end of an accumulation (contact
+        closed) and a detachment."""
+        return (e.t - self._last_located[c.name] >= self.min_event_interval
+                or e.kind in (EventKind.CLOSED, EventKind.DETACHED))
+
     def _earliest(self, reports: list[StepReport], t_cut: float) -> float:
-        """The earliest event before t_cut that the policy locates, or +inf. Events closer than
-        min_event_interval to a component's previous located one are stepped over, but for the
-        end of an accumulation (contact closed) and a detachment."""
+        """The earliest event before t_cut that the policy locates, or +inf."""
         t_ev = math.inf
         for c, r in zip(self.components.values(), reports):
             if r is QUIET or not c.locating:
@@ -400,8 +435,7 @@ class Master:
             for e in r.later:
                 if e.t >= min(t_cut, t_ev):
                     break
-                if (e.t - self._last_located[c.name] >= self.min_event_interval
-                        or e.kind in (EventKind.CLOSED, EventKind.DETACHED)):
+                if self._stops(c, e):
                     t_ev = e.t
                     break
         return t_ev
@@ -412,13 +446,14 @@ class Master:
         if t + self.coincidence_tol >= stop:
             return t, reports
         probe = self._save()
-        t_after = self._earliest(self._step(t, t + self.coincidence_tol), math.inf)
+        t_after = self._earliest(self._step(t, t + self.coincidence_tol)[1], math.inf)
         self.steps -= 1           # a probe, not a step of the run
         self._restore(probe)
         self._free(probe)
         if t_after == math.inf:
             return t, reports
-        return t_after, [_merged(a, b) for a, b in zip(reports, self._step(t, t_after))]
+        t_after, after = self._step(t, t_after)
+        return t_after, [_merged(a, b) for a, b in zip(reports, after)]
 
     # ------------------------------------------------------------ the loop
     def run(self, start: float, stop: float, progress=None, initialize: bool = True) -> Result:
@@ -430,6 +465,10 @@ class Master:
         comps = list(self.components.values())
         for c in comps:
             c.locating = self.locate_events and c.name in self.locate
+        # the early-returning ones need no saved state to find their events, unless two of them
+        # stop at different events in one step
+        self._early = [c for c in comps if c.returns_early]
+        saving = len(self._early) > 1 or any(c.locating and not c.returns_early for c in comps)
         locating = any(c.locating for c in comps)
         self.events, self._times, self._rows, self._marks = [], [], [], []
         self.steps, self.rollbacks, self._t = 0, 0, start
@@ -453,9 +492,12 @@ class Master:
                     n += 1
                     continue
                 t_next, timed = self._plan(t, t_grid, eps) if self._timed else (t_grid, [])    # plan
-                if locating:
+                if saving:
                     saved = self._save(saved)
-                reports = self._step(t, t_next)                                                # step
+                    self._early_saved = {c.name: s for c, s in zip(comps, saved)}
+                t_reached, reports = self._step(t, t_next)                                     # step
+                if t_reached < t_next:       # an early return at an event: the point moves to it
+                    t_next, timed = t_reached, []
                 quiet = not timed and reports == self._quiet
                 if locating and not quiet:                                       # report, roll back
                     t_next, timed, reports = self._locate(t, t_next, timed, saved, reports, stop)
@@ -492,10 +534,14 @@ class Master:
         the step that the policy locates rolls every component back and steps them all to it; an
         event just after a time event is that event point."""
         fresh = [e for r in reports if r is not QUIET for e in r.at_start if e not in self._delivered]
-        if fresh:
-            # the inputs set at t changed a plant at once: the blocks react at t
-            self._restore(saved)
-            self.rollbacks += 1
+        # (without saved states, those of a component the master does not locate reach the blocks
+        # at the step's end, as its other events do)
+        if fresh and (t_next == t or saved is not None):
+            # the inputs set at t changed a plant at once: the blocks react at t (an early return
+            # there left every component at t)
+            if t_next > t:
+                self._restore(saved)
+                self.rollbacks += 1
             self._delivered.update(fresh)
             self._event_at_start(t, fresh)
             return t, [], reports
@@ -503,8 +549,8 @@ class Master:
         if t_ev < math.inf:
             self._restore(saved)
             self.rollbacks += 1
-            reports = self._step(t, t_ev)
-            t_next, timed = t_ev, []
+            t_next, reports = self._step(t, t_ev)
+            timed = []
         elif timed:
             t_next, reports = self._coincident(t_next, reports, stop)
         return t_next, timed, reports

@@ -12,7 +12,8 @@ figure). Layout::
                     located at its first impact and where the contact closes, not at each),
                     indicators ({component = {output = direction}} for foreign FMUs),
                     forward_derivatives
-    [components.NAME]   fmu = "ModelName" | block = "path/file.py:Class", parameters = {...}
+    [components.NAME]   fmu = "ModelName" | block = "path/file.py:Class", parameters = {...},
+                        fmi = 3 (an FMU's FMI 3.0 build, with early return and event mode; default 2)
     connections = ["plant.x -> controller.x", ...]
     [record]        signals = ["component.variable", ...]
     [[plots]]       file, title, x ("time" or a signal), y = [signals], styles, labels, logy
@@ -34,13 +35,13 @@ import sys
 from pathlib import Path
 
 from .block import Block
-from .build import ROOT, find_fmu
+from .build import FMI_VERSIONS, ROOT, find_fmu
 from .checks import CheckResult, check_signals, evaluate_check, validate_check
 from .components import BlockComponent, FMUComponent
 from .fmu import FMU
 from .errors import read_toml
 from .master import Connection, ConfigError, Master, Result
-from .scenario_schema import (BOOL, EVENT_KEYS, LIST_STR, NUM, PLOT_SCHEMA, SCENARIO_KEYS, STR, TIME_KEYS,
+from .scenario_schema import (BOOL, EVENT_KEYS, INT, LIST_STR, NUM, PLOT_SCHEMA, SCENARIO_KEYS, STR, TIME_KEYS,
                               TOP_KEYS, ScenarioError, check_keys, of_type, typed_value, valid_fmi_values,
                               validate_table)
 
@@ -154,10 +155,13 @@ class Scenario:
         self.component_specs = {}
         for name, spec in comps.items():
             where = f"components.{name}"
-            validate_table(spec, {"fmu": STR, "block": STR, "parameters": (dict,)}, set(), set(), where, p)
+            validate_table(spec, {"fmu": STR, "block": STR, "parameters": (dict,), "fmi": INT}, set(), set(), where, p)
             if ("fmu" in spec) == ("block" in spec):
                 raise ScenarioError(f"{p}: '{where}' needs exactly one of 'fmu' (a model name in fmus/ or a path) "
                                     f"or 'block' ('path/file.py:Class')")
+            if "fmi" in spec and ("fmu" not in spec or spec["fmi"] not in FMI_VERSIONS):
+                raise ScenarioError(f"{p}: {where}.fmi = {spec['fmi']!r}: the FMI version of an FMU component, "
+                                    f"{' or '.join(map(str, FMI_VERSIONS))}" + ("" if "fmu" in spec else " (a block has none)"))
             params = dict(typed_value(spec, "parameters", (dict,), where, p, {}))
             for key, value in (overrides or {}).get(name, {}).items():
                 params[key] = value
@@ -194,11 +198,11 @@ class Scenario:
             validate_check(ch, f"checks[{i}]", comps, p)
 
     # ------------------------------------------------------------ building and running
-    def _fmu_path(self, name: str, where: str) -> Path:
-        path, known = find_fmu(name, self.path.parent)
+    def _fmu_path(self, name: str, where: str, fmi: int) -> Path:
+        path, known = find_fmu(name, self.path.parent, fmi_version=fmi)
         if path is not None:
             return path
-        raise ScenarioError(f"{self.path}: {where}.fmu = {name!r}: no such FMU (known: {known})")
+        raise ScenarioError(f"{self.path}: {where}.fmu = {name!r}: no such FMI {fmi} FMU (known: {known})")
 
     def _block(self, ref: str, where: str, params: dict) -> Block:
         file, colon, cls = ref.partition(":")
@@ -220,7 +224,7 @@ class Scenario:
         for name, (spec, params) in self.component_specs.items():
             where = f"components.{name}"
             if "fmu" in spec:
-                path = self._fmu_path(spec["fmu"], where)
+                path = self._fmu_path(spec["fmu"], where, spec.get("fmi", 2))
                 key = (str(path.resolve()), name)
                 fmu = pool.get(key) if pool is not None else None
                 if fmu is None:
