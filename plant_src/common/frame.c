@@ -1,0 +1,486 @@
+/* The core of the FMI frame, shared by FMI 2.0 and FMI 3.0 (frame.h). The validation of parameter
+ * values and the messages are variables.c's, shared with the plant's mechanics library. */
+#include <math.h>
+#include <stdarg.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include "frame.h"
+
+/* ---------------------------------------------------------------- logging and the state machine */
+
+void frame_log_init(FrameLog *log, const char *name, FrameEmit emit, FrameCallback callback, void *env) {
+    memset(log, 0, sizeof *log);
+    snprintf(log->name, sizeof log->name, "%s", name ? name : "?");
+    log->emit = emit;
+    log->callback = callback;
+    log->env = env;
+}
+
+static void log_va(const FrameLog *log, FrameStatus status, const char *category, const char *fmt, va_list ap) {
+    if (!log || !log->callback) return;
+    if (status == FRAME_OK && !(log->logging_on && log->log_calls)) return;
+    char buf[1024];
+    vsnprintf(buf, sizeof buf, fmt, ap);
+    log->emit(log, status, category, buf);
+}
+
+void frame_log(const FrameLog *log, FrameStatus status, const char *category, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    log_va(log, status, category, fmt, ap);
+    va_end(ap);
+}
+
+FrameStatus frame_fail(Instance *in, const char *fn, const char *fmt, ...) {
+    char buf[768];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(buf, sizeof buf, fmt, ap);
+    va_end(ap);
+    frame_log(&in->log, FRAME_ERROR, "logStatusError", "%s: %s", fn, buf);
+    in->state = S_ERROR;
+    return FRAME_ERROR;
+}
+
+static const char *state_name(const Instance *in, FrameState st) {
+    for (int bit = 0; bit < 8; bit++)
+        if ((int)st == 1 << bit) return in->version->state_names[bit];
+    return "Fatal";
+}
+
+int frame_allowed(Instance *in, const char *fn, int states) {
+    if (!in) return 0;
+    if (!(in->state & states)) {
+        frame_log(&in->log, FRAME_ERROR, "logStatusError", "%s must not be called in state %s", fn, state_name(in, in->state));
+        if (in->state != S_FATAL) in->state = S_ERROR;
+        return 0;
+    }
+    frame_log(&in->log, FRAME_OK, "logCalls", "%s", fn);
+    return 1;
+}
+
+void frame_set_debug_logging(Instance *in, const char *fn, int logging_on, size_t n, const char *const categories[]) {
+    in->log.logging_on = logging_on;
+    in->log.log_calls = n == 0;
+    for (size_t i = 0; i < n; i++) {
+        if (!categories || !categories[i]) continue;
+        if (!strcmp(categories[i], "logCalls")) in->log.log_calls = 1;
+        else if (strcmp(categories[i], "logStatusError"))
+            frame_log(&in->log, FRAME_WARNING, "logStatusWarning", "%s: unknown category '%s' (known: logStatusError, logCalls)", fn, categories[i]);
+    }
+}
+
+/* ---------------------------------------------------------------- instances */
+
+int frame_name_ok(const FrameLog *log, const char *fn, const char *name) {
+    if (name && *name) return 1;
+    frame_log(log, FRAME_ERROR, "logStatusError", "%s: the instance name must not be empty", fn);
+    return 0;
+}
+
+int frame_token_ok(const FrameLog *log, const char *fn, const FrameVersion *version, const char *token) {
+    if (token && !strcmp(token, MODEL_GUID_STR)) return 1;
+    frame_log(log, FRAME_ERROR, "logStatusError", "%s: %s '%s' does not match this FMU's '%s' (modelDescription.xml from another build?)",
+              fn, version->token_name, token ? token : "(null)", MODEL_GUID_STR);
+    return 0;
+}
+
+static void start(Instance *in) {
+    in->state = S_INSTANTIATED;
+    memset(&in->s, 0, sizeof in->s);
+    memset(&in->work, 0, sizeof in->work);
+    in->s.stop_time = INFINITY;
+    model_start_values(&in->s);
+}
+
+Instance *frame_new_instance(const FrameLog *log, const char *fn, const FrameVersion *version,
+                             void *(*allocate)(size_t, size_t), void (*release)(void *)) {
+    Instance *in = allocate(1, sizeof *in);
+    if (!in) {
+        frame_log(log, FRAME_ERROR, "logStatusError", "%s: out of memory", fn);
+        return NULL;
+    }
+    memset(in, 0, sizeof *in);
+    in->log = *log;
+    in->version = version;
+    in->allocate = allocate;
+    in->release = release;
+    start(in);
+    return in;
+}
+
+void frame_free_instance(Instance *in) {
+    if (in) in->release(in);
+}
+
+void frame_reset(Instance *in) { start(in); }
+
+FrameStatus frame_setup_experiment(Instance *in, const char *fn, int tolerance_defined, double tolerance,
+                                   double start_time, int stop_time_defined, double stop_time) {
+    if (!isfinite(start_time)) return frame_fail(in, fn, "startTime = %g must be finite", start_time);
+    if (tolerance_defined && !(tolerance > 0.0 && tolerance < 1.0))
+        return frame_fail(in, fn, "tolerance = %g must be in (0, 1)", tolerance);
+#ifdef R_RTOL
+    if (tolerance_defined) in->s.r[R_RTOL] = tolerance;
+#endif
+    in->s.time = start_time;
+    for (int i = 0; i < NU; i++) in->s.t_input[i] = start_time;
+    in->stop_time_defined = stop_time_defined;
+    in->stop_time = stop_time;
+    in->s.stop_time = stop_time_defined ? stop_time : INFINITY;
+    return FRAME_OK;
+}
+
+FrameStatus frame_initialize(Instance *in, const char *fn) {
+    Message err = {{0}};
+    if (!validate_ranges(&in->s, &err) || !model_initialize(&in->s, &err))
+        return frame_fail(in, fn, "%s", err.text);
+    in->s.outputs_valid = 0;
+    return FRAME_OK;
+}
+
+/* ---------------------------------------------------------------- inputs */
+
+void frame_inputs_at(const FmuState *s, double t, double *u) {
+    for (int i = 0; i < NU; i++) {
+        double dt = t - s->t_input[i], p = 1.0, val = s->r[IDX_INPUT[i]];
+        for (int k = 0; k < MAX_INPUT_ORDER; k++) {
+            p *= dt / (k + 1);
+            val += s->du[i][k] * p;
+        }
+        u[i] = val;
+    }
+}
+
+static int input_slot(int idx) {
+    for (int i = 0; i < NU; i++) if (IDX_INPUT[i] == idx) return i;
+    return -1;
+}
+
+/* ---------------------------------------------------------------- variables */
+
+#ifdef VR_TIME
+/* FMI 3.0's independent variable, listed after the spec's variables: read only, s.time */
+static const VarInfo TIME_VARIABLE = {"time", T_REAL, -1, C_LOCAL, V_CONTINUOUS, 0, 0.0, 0.0};
+#define IS_TIME(v) ((v) == &TIME_VARIABLE)
+#else
+#define IS_TIME(v) 0
+#endif
+
+static int n_references(const Instance *in) { return NVARS + (in->version->time_variable ? 1 : 0); }
+
+static const VarInfo *lookup(Instance *in, const char *fn, unsigned vr, int type) {
+    const char *const *type_names = in->version->type_names;
+    if (vr >= (unsigned)n_references(in)) {
+        frame_fail(in, fn, "value reference %u does not exist (valid: 0 to %d)", vr, n_references(in) - 1);
+        return NULL;
+    }
+#ifdef VR_TIME
+    const VarInfo *v = vr == VR_TIME ? &TIME_VARIABLE : &MODEL_VARS[vr];
+#else
+    const VarInfo *v = &MODEL_VARS[vr];
+#endif
+    if (v->type != type) {
+        frame_fail(in, fn, "variable '%s' (value reference %u) is %s, not %s", v->name, vr, type_names[v->type], type_names[type]);
+        return NULL;
+    }
+    return v;
+}
+
+static int settable(Instance *in, const char *fn, const VarInfo *v) {
+    if (IS_TIME(v)) {
+        frame_fail(in, fn, "'%s' is the independent variable: only doStep advances it", v->name);
+        return 0;
+    }
+    if (v->causality == C_INPUT) return 1;
+    if (v->causality == C_PARAMETER) {
+        if (in->state & (S_INSTANTIATED | S_INIT)) return 1;
+        if (v->variability == V_TUNABLE && (in->state & STATES_TUNABLE)) return 1;
+        frame_fail(in, fn, "parameter '%s' is fixed: it can be set only before %s", v->name, in->version->exit_initialization);
+        return 0;
+    }
+    frame_fail(in, fn, "variable '%s' is an output: it cannot be set", v->name);
+    return 0;
+}
+
+/* Outputs are computed when read. In Initialization Mode they follow from the start values as
+ * they are now, computed on a scratch copy that the exit of Initialization Mode recomputes. */
+static int refresh_outputs(Instance *in, const char *fn) {
+    if (!(in->state & STATES_OUTPUTS_VALID) || in->s.outputs_valid) return 1;
+    if (in->state == S_INIT) {
+        Message err = {{0}};
+        FmuState *scratch = in->allocate(1, sizeof *scratch);
+        if (!scratch) { frame_fail(in, fn, "out of memory"); return 0; }
+        *scratch = in->s;
+        int ok = validate_ranges(&in->s, &err) && model_initialize(scratch, &err);
+        if (ok) {
+            model_outputs(scratch);
+            memcpy(in->s.r, scratch->r, sizeof in->s.r);
+            memcpy(in->s.z, scratch->z, sizeof in->s.z);
+            memcpy(in->s.b, scratch->b, sizeof in->s.b);
+        }
+        in->release(scratch);
+        if (!ok) { frame_fail(in, fn, "outputs in Initialization Mode: %s", err.text); return 0; }
+    } else {
+        model_outputs(&in->s);
+    }
+    in->s.outputs_valid = 1;
+    return 1;
+}
+
+FrameStatus frame_get(Instance *in, const char *fn, int type, const unsigned vr[], size_t n, void *values, FrameCType ctype) {
+    if (!refresh_outputs(in, fn)) return FRAME_ERROR;
+    for (size_t i = 0; i < n; i++) {
+        const VarInfo *v = lookup(in, fn, vr[i], type);
+        if (!v) return FRAME_ERROR;
+        if (type == T_REAL) ((double *)values)[i] = IS_TIME(v) ? in->s.time : in->s.r[v->index];
+        else if (type == T_INTEGER) ((int *)values)[i] = in->s.z[v->index];
+        else if (ctype == AS_BOOL) ((_Bool *)values)[i] = in->s.b[v->index] != 0;
+        else ((int *)values)[i] = in->s.b[v->index] ? 1 : 0;
+    }
+    return FRAME_OK;
+}
+
+/* An input set while stepping must be a finite number (parameters and inputs set before are
+ * checked at the end of Initialization Mode, all at once). */
+static int set_real(Instance *in, const char *fn, const VarInfo *v, double value) {
+    if (v->causality == C_INPUT) {
+        int slot = input_slot(v->index);
+        if (!isfinite(value) && (in->state & STATES_TUNABLE)) {
+            frame_fail(in, fn, "input '%s' = %g must be a finite number", v->name, value);
+            return 0;
+        }
+        if (slot >= 0) {
+            for (int k = 0; k < MAX_INPUT_ORDER; k++) in->s.du[slot][k] = 0.0;
+            in->s.t_input[slot] = in->s.time;
+        }
+    }
+    in->s.r[v->index] = value;
+    return 1;
+}
+
+FrameStatus frame_set(Instance *in, const char *fn, int type, const unsigned vr[], size_t n, const void *values, FrameCType ctype) {
+    for (size_t i = 0; i < n; i++) {
+        const VarInfo *v = lookup(in, fn, vr[i], type);
+        if (!v || !settable(in, fn, v)) return FRAME_ERROR;
+        if (v->causality == C_PARAMETER) in->s.param_hash = 0;
+        if (type == T_REAL) {
+            if (!set_real(in, fn, v, ((const double *)values)[i])) return FRAME_ERROR;
+        } else {
+            int value = ctype == AS_BOOL ? ((const _Bool *)values)[i] : ((const int *)values)[i];
+            if (type == T_INTEGER) in->s.z[v->index] = value;
+            else in->s.b[v->index] = value;
+        }
+    }
+    in->s.outputs_valid = 0;
+    return FRAME_OK;
+}
+
+FrameStatus frame_no_variables(Instance *in, const char *fn, const char *type_name, const unsigned vr[], size_t n) {
+    if (n > 0) return frame_fail(in, fn, "this FMU has no %s variables (value reference %u)", type_name, vr ? vr[0] : 0);
+    return FRAME_OK;
+}
+
+FrameStatus frame_set_input_derivatives(Instance *in, const char *fn, const unsigned vr[], size_t n, const int order[], const double value[]) {
+    for (size_t i = 0; i < n; i++) {
+        const VarInfo *v = lookup(in, fn, vr[i], T_REAL);
+        if (!v) return FRAME_ERROR;
+        int slot = IS_TIME(v) ? -1 : input_slot(v->index);
+        if (v->causality != C_INPUT || slot < 0) return frame_fail(in, fn, "'%s' is not a Real input", v->name);
+        if (order[i] < 1 || order[i] > MAX_INPUT_ORDER)
+            return frame_fail(in, fn, "derivative order %d of '%s' is not supported (1 to %d)", order[i], v->name, MAX_INPUT_ORDER);
+        if (!isfinite(value[i])) return frame_fail(in, fn, "derivative of '%s' = %g must be a finite number", v->name, value[i]);
+        /* the polynomial is re-expanded about the current communication point, so that a
+         * derivative set here continues it: value and lower derivatives carry over */
+        if (in->s.t_input[slot] != in->s.time) {
+            double u[ALLOC(NU)], tau = in->s.time - in->s.t_input[slot], d[MAX_INPUT_ORDER];
+            frame_inputs_at(&in->s, in->s.time, u);
+            for (int k = 0; k < MAX_INPUT_ORDER; k++) {
+                double sum = 0.0, p = 1.0;
+                for (int j = k; j < MAX_INPUT_ORDER; j++) {
+                    sum += in->s.du[slot][j] * p;
+                    p *= tau / (j - k + 1);
+                }
+                d[k] = sum;
+            }
+            in->s.r[v->index] = u[slot];
+            memcpy(in->s.du[slot], d, sizeof d);
+            in->s.t_input[slot] = in->s.time;
+        }
+        in->s.du[slot][order[i] - 1] = value[i];
+    }
+    in->s.outputs_valid = 0;
+    return FRAME_OK;
+}
+
+FrameStatus frame_get_output_derivatives(Instance *in, const char *fn, const unsigned vr[], size_t n, const int order[], double value[]) {
+    for (size_t i = 0; i < n; i++) {
+        const VarInfo *v = lookup(in, fn, vr[i], T_REAL);
+        if (!v) return FRAME_ERROR;
+        if (v->causality != C_OUTPUT) return frame_fail(in, fn, "'%s' is not an output", v->name);
+        if (order[i] != 1) return frame_fail(in, fn, "derivative order %d of '%s' is not provided (maxOutputDerivativeOrder = 1)", order[i], v->name);
+        if (!model_output_derivative(&in->s, v->index, &value[i]))
+            return frame_fail(in, fn, "the derivative of '%s' cannot be computed at t = %.17g s", v->name, in->s.time);
+    }
+    return FRAME_OK;
+}
+
+/* ---------------------------------------------------------------- FMU state */
+
+/* the format of the saved state: 2: the kernel's per-contact event masks (the event contract);
+ * 3: its pending step; 4: leaner; 5: compliant contacts' onset speeds; 6: an event left due by
+ * an early return (FMI 3.0 Event Mode, the kernel's event_due, due_gap, t_due) */
+#define STATE_VERSION 6u
+
+typedef struct {
+    char magic[8];
+    uint32_t version;
+    uint32_t payload_size;
+    char guid[64];
+    uint64_t checksum;
+} StateHeader;
+
+typedef struct {
+    FrameState state;
+    FmuState s;
+} SavedState;
+
+/* the magics of the serialized states of both versions, to name the version of a foreign one */
+static const struct { const char *magic, *fmi_version; } STATE_MAGICS[] = {{"cosimFS", "2.0"}, {"cosimF3", "3.0"}};
+
+/* detects a corrupted payload */
+static uint64_t checksum(const void *data, size_t n) { return fnv1a(FNV_START, data, n); }
+
+static SavedState *new_saved_state(Instance *in, void **state) {
+    SavedState *st = *state;
+    if (!st) st = in->allocate(1, sizeof *st);
+    return st;
+}
+
+FrameStatus frame_get_state(Instance *in, const char *fn, void **state) {
+    SavedState *st = new_saved_state(in, state);
+    if (!st) return frame_fail(in, fn, "out of memory");
+    st->state = in->state;
+    st->s = in->s;
+    *state = st;
+    return FRAME_OK;
+}
+
+FrameStatus frame_set_state(Instance *in, const char *fn, const void *state) {
+    const SavedState *st = state;
+    if (st->state == S_EVENT && !in->event_mode_used)
+        return frame_fail(in, fn, "the FMU state was saved in Event Mode, which this instance does not use (eventModeUsed = false)");
+    in->state = st->state;
+    in->s = st->s;
+    return FRAME_OK;
+}
+
+void frame_free_state(Instance *in, void **state) {
+    if (!*state) return;
+    in->release(*state);
+    *state = NULL;
+}
+
+size_t frame_serialized_size(void) { return sizeof(StateHeader) + sizeof(SavedState); }
+
+FrameStatus frame_serialize(Instance *in, const char *fn, const void *state, void *bytes, size_t size) {
+    if (size < frame_serialized_size())
+        return frame_fail(in, fn, "buffer of %zu bytes is too small: %zu needed", size, frame_serialized_size());
+    StateHeader h;
+    memset(&h, 0, sizeof h);
+    memcpy(h.magic, in->version->state_magic, sizeof h.magic);
+    h.version = STATE_VERSION;
+    h.payload_size = (uint32_t)sizeof(SavedState);
+    snprintf(h.guid, sizeof h.guid, "%s", MODEL_GUID_STR);
+    h.checksum = checksum(state, sizeof(SavedState));
+    memcpy(bytes, &h, sizeof h);
+    memcpy((unsigned char *)bytes + sizeof h, state, sizeof(SavedState));
+    return FRAME_OK;
+}
+
+static FrameStatus bad_magic(Instance *in, const char *fn, const char magic[8]) {
+    for (size_t k = 0; k < sizeof STATE_MAGICS / sizeof STATE_MAGICS[0]; k++)
+        if (!memcmp(magic, STATE_MAGICS[k].magic, 8))
+            return frame_fail(in, fn, "the serialized state was saved by an FMI %s FMU: this FMU is FMI %s",
+                              STATE_MAGICS[k].fmi_version, in->version->fmi_version);
+    return frame_fail(in, fn, "the bytes are not a serialized state of a cosim FMU (bad magic)");
+}
+
+FrameStatus frame_deserialize(Instance *in, const char *fn, const void *bytes, size_t size, void **state) {
+    const unsigned char *data = bytes;
+    StateHeader h;
+    if (size < sizeof h) return frame_fail(in, fn, "the serialized state has %zu bytes, fewer than its header (%zu)", size, sizeof h);
+    memcpy(&h, data, sizeof h);
+    if (memcmp(h.magic, in->version->state_magic, sizeof h.magic)) return bad_magic(in, fn, h.magic);
+    if (h.version != STATE_VERSION)
+        return frame_fail(in, fn, "serialized state version %u is not supported (this FMU reads version %u)", h.version, STATE_VERSION);
+    h.guid[sizeof h.guid - 1] = 0;
+    if (strcmp(h.guid, MODEL_GUID_STR))
+        return frame_fail(in, fn, "the serialized state belongs to another FMU (GUID %s, expected %s)", h.guid, MODEL_GUID_STR);
+    if (h.payload_size != sizeof(SavedState) || size != sizeof h + sizeof(SavedState))
+        return frame_fail(in, fn, "the serialized state has %zu bytes, expected %zu", size, sizeof h + sizeof(SavedState));
+    if (checksum(data + sizeof h, sizeof(SavedState)) != h.checksum)
+        return frame_fail(in, fn, "the serialized state is corrupted (checksum mismatch)");
+    /* checked in a scratch copy: a refused state leaves the caller's one untouched */
+    SavedState tmp;
+    memcpy(&tmp, data + sizeof h, sizeof tmp);
+    if (!(tmp.state & in->version->states) || (tmp.state & (tmp.state - 1)) || !isfinite(tmp.s.time))
+        return frame_fail(in, fn, "the serialized state holds an invalid instance state or time");
+    SavedState *st = new_saved_state(in, state);
+    if (!st) return frame_fail(in, fn, "out of memory");
+    *st = tmp;
+    *state = st;
+    return FRAME_OK;
+}
+
+/* ---------------------------------------------------------------- stepping and events */
+
+FrameStatus frame_do_step(Instance *in, const char *fn, double t, double h, int event_return) {
+    double now = in->s.time;
+    if (!(h > 0.0) || !isfinite(h))
+        return frame_fail(in, fn, "communicationStepSize = %g must be a positive finite number", h);
+    if (!isfinite(t) || !(fabs(t - now) <= 1e-12 * (1.0 + fabs(now))))
+        return frame_fail(in, fn, "currentCommunicationPoint = %.17g s differs from the FMU's time %.17g s", t, now);
+    double t_end = t + h;
+    if (in->stop_time_defined && t_end > in->stop_time + 1e-12 * (1.0 + fabs(in->stop_time)))
+        return frame_fail(in, fn, "the step to %.17g s goes past the stopTime %.17g s set in %s", t_end, in->stop_time,
+                          in->version->experiment);
+    Message err = {{0}};
+    in->s.time = t;
+    if (!model_do_step(&in->s, &in->work, t_end, event_return, &err))
+        return frame_fail(in, fn, "%s", err.text);
+    in->s.outputs_valid = 0;
+    return FRAME_OK;
+}
+
+#if MODEL_HAS_EVENTS
+int frame_event_pending(const Instance *in) { return model_event_pending(&in->s); }
+
+FrameStatus frame_handle_event(Instance *in, const char *fn) {
+    if (!model_event_pending(&in->s)) return FRAME_OK;
+    Message err = {{0}};
+    if (!model_handle_event(&in->s, &in->work, &err)) return frame_fail(in, fn, "%s", err.text);
+    in->s.outputs_valid = 0;
+    return FRAME_OK;
+}
+#else
+/* a model without events of its own (a controller): never one pending */
+int frame_event_pending(const Instance *in) { (void)in; return 0; }
+
+FrameStatus frame_handle_event(Instance *in, const char *fn) { (void)in; (void)fn; return FRAME_OK; }
+#endif
+
+/* ---------------------------------------------------------------- counters (builds for benchmarks) */
+
+#if defined(COSIM_COUNTERS) && defined(MODEL_HAS_COUNTERS)
+void model_counters(const ModelWork *w, long long *out, int n);
+/* The kernel's counters since instantiation or reset, in the order of cosim/contract.py KERNEL_COUNTERS;
+ * only in a build with counters (cosim build --counters), never in the shipped binaries. */
+__attribute__((visibility("default"))) int cosim_counters(void *instance, long long *out, int n) {
+    if (!instance || !out) return -1;
+    model_counters(&((Instance *)instance)->work, out, n);
+    return N_COUNTERS;
+}
+#endif

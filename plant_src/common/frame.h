@@ -1,0 +1,166 @@
+/* The core of the FMI frame, shared by FMI 2.0 (fmi2_frame.c) and FMI 3.0 (fmi3_frame.c).
+ *
+ * A model (model.h) supplies start values, initialization, doStep, events and outputs; the core
+ * owns what both versions of the standard ask alike: the instance, its state machine (each function
+ * allowed in a set of states, FMI 2.0 Sec. 4.2.4, FMI 3.0 Sec. 4.2), logging, value references and
+ * their checks, the values by type, input polynomials, the FMU state as a plain copy of FmuState and
+ * its checked serialization, doStep and Event Mode. A version frame is a thin layer over it: its
+ * function signatures, its callbacks, its argument checks, its state transitions. The functions
+ * pass their FMI names in ("fmi2SetReal", "fmi3SetFloat64"), so that each sentence names the
+ * function called. Hidden, as variables.h is: only the FMI functions are exported.
+ * No global mutable state: an instance owns everything it uses. */
+#ifndef COSIM_FRAME_H
+#define COSIM_FRAME_H
+
+#include <stddef.h>
+#include "variables.h"
+
+#if defined(__GNUC__) || defined(__clang__)
+#define FRAME_INTERNAL __attribute__((visibility("hidden")))
+#else
+#define FRAME_INTERNAL
+#endif
+
+/* the statuses of both versions (fmi2Status and fmi3Status have these values) */
+typedef enum { FRAME_OK, FRAME_WARNING, FRAME_DISCARD, FRAME_ERROR, FRAME_FATAL } FrameStatus;
+
+/* The states of the instance, one bit each. FMI 2.0's StepComplete and FMI 3.0's Step Mode are
+ * S_STEP; FMI 2.0 has no Event Mode. */
+typedef enum {
+    S_INSTANTIATED = 1 << 0,
+    S_INIT = 1 << 1,
+    S_STEP = 1 << 2,
+    S_STEP_FAILED = 1 << 3,
+    S_TERMINATED = 1 << 4,
+    S_ERROR = 1 << 5,
+    S_FATAL = 1 << 6,
+    S_EVENT = 1 << 7
+} FrameState;
+
+/* Which states allow what: the masks the functions of both versions are checked against. */
+enum {
+    STATES_ANY = S_INSTANTIATED | S_INIT | S_STEP | S_EVENT | S_STEP_FAILED | S_TERMINATED | S_ERROR,   /* all but Fatal */
+    STATES_READ = S_INIT | S_STEP | S_EVENT | S_STEP_FAILED | S_TERMINATED | S_ERROR,   /* values, once initialized */
+    STATES_WRITE = S_INSTANTIATED | S_INIT | S_STEP | S_EVENT,   /* inputs, parameters (settable() says which) */
+    STATES_OUTPUTS_VALID = S_INIT | S_STEP | S_EVENT | S_STEP_FAILED | S_TERMINATED,   /* outputs computed when read */
+    STATES_STEPPED = S_STEP | S_STEP_FAILED | S_TERMINATED | S_ERROR,   /* output derivatives */
+    STATES_TUNABLE = S_STEP | S_EVENT,   /* tunable parameters after initialization; inputs must be finite */
+    STATES_TERMINABLE = S_STEP | S_EVENT | S_STEP_FAILED
+};
+
+/* The C types a version passes values in (fmi2Boolean is an int, fmi3Boolean a bool) */
+typedef enum { AS_DOUBLE, AS_INT, AS_BOOL } FrameCType;
+
+/* A version's log callback, kept as a generic function pointer that its adapter casts back */
+typedef void (*FrameCallback)(void);
+typedef struct FrameLog FrameLog;
+/* the adapter: hands a formatted message (which it may rewrite in place) to the version's callback */
+typedef void (*FrameEmit)(const FrameLog *log, FrameStatus status, const char *category, char *message);
+struct FrameLog {
+    char name[128];          /* the instance name */
+    FrameEmit emit;
+    FrameCallback callback;  /* NULL: nothing is logged */
+    void *env;               /* the importer's environment pointer, passed back to the callback */
+    int logging_on;
+    int log_calls;           /* logCalls enabled by SetDebugLogging */
+};
+
+/* What differs between the versions in the core's sentences and checks */
+typedef struct {
+    const char *fmi_version;        /* "2.0", "3.0" */
+    const char *type_names[3];      /* of T_REAL, T_INTEGER, T_BOOLEAN */
+    const char *state_names[8];     /* of each FrameState bit, from bit 0 */
+    int states;                     /* the states of this version's state machine */
+    const char *token_name;         /* "GUID", "instantiationToken" */
+    const char *exit_initialization;   /* the function that ends Initialization Mode */
+    const char *experiment;         /* the function that takes startTime and stopTime */
+    const char *state_magic;        /* 8 bytes that open a serialized state of this version */
+    int time_variable;              /* the model description lists `time` (value reference VR_TIME) */
+} FrameVersion;
+
+typedef struct {
+    FrameLog log;
+    const FrameVersion *version;
+    void *(*allocate)(size_t n, size_t size);   /* the importer's (FMI 2.0) or calloc */
+    void (*release)(void *p);                    /* the importer's (FMI 2.0) or free */
+    FrameState state;
+    double stop_time;
+    int stop_time_defined;
+    int event_mode_used;      /* FMI 3.0: the importer enters Event Mode at events (FMI 2.0: 0) */
+    int early_return_allowed; /* FMI 3.0: doStep may return at an event before the step's end (FMI 2.0: 0) */
+    FmuState s;
+    ModelWork work;           /* the model's, beside its state: not saved with it */
+} Instance;
+
+/* ---------------------------------------------------------------- logging and the state machine */
+
+/* a log for instance `name` through `emit` to `callback` (logging off until logging_on is set) */
+FRAME_INTERNAL void frame_log_init(FrameLog *log, const char *name, FrameEmit emit, FrameCallback callback, void *env);
+/* logs a message; an OK one only with logging on and logCalls enabled */
+FRAME_INTERNAL void frame_log(const FrameLog *log, FrameStatus status, const char *category, const char *fmt, ...);
+/* logs "fn: <sentence>" as an error and puts the instance in state Error: FRAME_ERROR */
+FRAME_INTERNAL FrameStatus frame_fail(Instance *in, const char *fn, const char *fmt, ...);
+/* Every function starts here: 1 if `in` is an instance in one of `states`; else 0, an error with
+ * a sentence naming the function and the state (never a crash for a NULL instance) */
+FRAME_INTERNAL int frame_allowed(Instance *in, const char *fn, int states);
+FRAME_INTERNAL void frame_set_debug_logging(Instance *in, const char *fn, int logging_on, size_t n, const char *const categories[]);
+
+/* ---------------------------------------------------------------- instances */
+
+/* the checks of instantiation (each logs why it refuses): a non-empty name, this build's token */
+FRAME_INTERNAL int frame_name_ok(const FrameLog *log, const char *fn, const char *name);
+FRAME_INTERNAL int frame_token_ok(const FrameLog *log, const char *fn, const FrameVersion *version, const char *token);
+/* a new instance in state Instantiated with the start values, or NULL (out of memory, logged) */
+FRAME_INTERNAL Instance *frame_new_instance(const FrameLog *log, const char *fn, const FrameVersion *version,
+                                            void *(*allocate)(size_t, size_t), void (*release)(void *));
+FRAME_INTERNAL void frame_free_instance(Instance *in);
+/* back to Instantiated with the start values (the instance's configuration is kept) */
+FRAME_INTERNAL void frame_reset(Instance *in);
+/* start and stop time, tolerance (FMI 2.0 fmi2SetupExperiment, FMI 3.0 fmi3EnterInitializationMode) */
+FRAME_INTERNAL FrameStatus frame_setup_experiment(Instance *in, const char *fn, int tolerance_defined, double tolerance,
+                                                  double start_time, int stop_time_defined, double stop_time);
+/* the end of Initialization Mode: parameters validated, the model initialized (the state the
+ * instance goes to is the version's) */
+FRAME_INTERNAL FrameStatus frame_initialize(Instance *in, const char *fn);
+
+/* ---------------------------------------------------------------- values */
+
+/* The values of variables vr[0..n) of spec type `type` (T_REAL: r, T_INTEGER: z, T_BOOLEAN: b),
+ * in `values` of C type `ctype`; the outputs are computed first if they are not current. The
+ * version has checked that vr and values are given when n > 0. */
+FRAME_INTERNAL FrameStatus frame_get(Instance *in, const char *fn, int type, const unsigned vr[], size_t n, void *values, FrameCType ctype);
+/* Sets them (inputs; parameters where settable). Setting an input starts a new polynomial at the
+ * current time: its derivatives are zero until set again. */
+FRAME_INTERNAL FrameStatus frame_set(Instance *in, const char *fn, int type, const unsigned vr[], size_t n, const void *values, FrameCType ctype);
+/* the refusal of a type the FMU has no variables of (nothing asked: OK) */
+FRAME_INTERNAL FrameStatus frame_no_variables(Instance *in, const char *fn, const char *type_name, const unsigned vr[], size_t n);
+/* derivatives order[i] of Real inputs vr[i] (FMI 2.0 fmi2SetRealInputDerivatives) */
+FRAME_INTERNAL FrameStatus frame_set_input_derivatives(Instance *in, const char *fn, const unsigned vr[], size_t n, const int order[], const double value[]);
+/* first derivatives of Real outputs (maxOutputDerivativeOrder = 1) */
+FRAME_INTERNAL FrameStatus frame_get_output_derivatives(Instance *in, const char *fn, const unsigned vr[], size_t n, const int order[], double value[]);
+
+/* ---------------------------------------------------------------- FMU state */
+
+/* the instance's state and FmuState copied into *state (allocated if NULL), and back */
+FRAME_INTERNAL FrameStatus frame_get_state(Instance *in, const char *fn, void **state);
+FRAME_INTERNAL FrameStatus frame_set_state(Instance *in, const char *fn, const void *state);
+FRAME_INTERNAL void frame_free_state(Instance *in, void **state);
+/* the bytes of a serialized state: a header (magic of the version, format version, payload size,
+ * GUID, checksum) and the saved state */
+FRAME_INTERNAL size_t frame_serialized_size(void);
+FRAME_INTERNAL FrameStatus frame_serialize(Instance *in, const char *fn, const void *state, void *bytes, size_t size);
+/* a serialized state checked (magic, version, GUID, size, checksum, its instance state and time)
+ * into *state (allocated if NULL); refused with a sentence, *state untouched */
+FRAME_INTERNAL FrameStatus frame_deserialize(Instance *in, const char *fn, const void *bytes, size_t size, void **state);
+
+/* ---------------------------------------------------------------- stepping and events */
+
+/* doStep's checks of its arguments, then the model's step to t + h with `event_return`
+ * (STEP_THROUGH, STEP_RETURN_AFTER, STEP_RETURN_BEFORE: model.h) */
+FRAME_INTERNAL FrameStatus frame_do_step(Instance *in, const char *fn, double t, double h, int event_return);
+/* 1 while an event left by an early return awaits frame_handle_event (never for a model without events) */
+FRAME_INTERNAL int frame_event_pending(const Instance *in);
+/* applies the pending event, if any */
+FRAME_INTERNAL FrameStatus frame_handle_event(Instance *in, const char *fn);
+
+#endif
