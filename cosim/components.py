@@ -145,8 +145,8 @@ class Component(abc.ABC):
 class FMUComponent(Component):
     """An FMI 2.0 or FMI 3.0 FMU (for FMI 3.0 an instance of :class:`FMI3Component`)."""
 
-    def __new__(cls, name: str, fmu: FMU, *args, **kwargs):
-        return super().__new__(FMI3Component if cls is FMUComponent and fmu.fmi3 else cls)
+    def __new__(cls, name: str | None = None, fmu: FMU | None = None, *args, **kwargs):
+        return super().__new__(FMI3Component if cls is FMUComponent and fmu is not None and fmu.fmi3 else cls)
 
     def __init__(self, name: str, fmu: FMU, parameters: dict | None = None, indicators: dict | None = None,
                  indicator_tol: float = 1e-10):
