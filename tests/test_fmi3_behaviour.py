@@ -28,7 +28,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
 
-from cosim.build import ROOT, fmu_path
+from cosim.build import ROOT, build_model, fmu_path
 
 # g as in plant_src/bouncing_ball/model.toml; every value is passed explicitly, so that the closed
 # forms below hold whatever the defaults
@@ -54,8 +54,9 @@ def impact_time(k: int) -> float:
 
 
 @pytest.fixture(scope="module")
-def ball(fmus) -> dict[int, str]:
-    """FMI version -> BouncingBall.fmu (fmus/ and fmus/fmi3/, built by the session's fixture)."""
+def ball() -> dict[int, str]:
+    """FMI version -> BouncingBall.fmu (fmus/ and fmus/fmi3/, built if not up to date)."""
+    build_model(ROOT / "plant_src" / "bouncing_ball", ROOT / "fmus")
     paths = {v: fmu_path(ROOT / "fmus", "BouncingBall", v) for v in (2, 3)}
     for v, p in paths.items():
         assert p.exists(), f"{p} was not built: `python -m cosim build` makes fmus/fmi3/BouncingBall.fmu beside fmus/BouncingBall.fmu"

@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 from blocks import Lifter
-from cosim.build import ROOT, fmu_path
+from cosim.build import ROOT, build_model, fmu_path
 from cosim.components import BlockComponent, FMUComponent
 from cosim.contract import EventKind
 from cosim.fmu import FMU
@@ -63,7 +63,9 @@ def fmi3_host(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def ball_paths(fmus) -> dict[int, Path]:
+def ball_paths() -> dict[int, Path]:
+    """FMI version -> BouncingBall.fmu (fmus/ and fmus/fmi3/, built if not up to date)."""
+    build_model(ROOT / "plant_src" / "bouncing_ball", ROOT / "fmus")
     paths = {v: fmu_path(ROOT / "fmus", "BouncingBall", v) for v in (2, 3)}
     for p in paths.values():
         assert p.exists(), f"{p} was not built (`python -m cosim build`)"
