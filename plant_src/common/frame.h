@@ -1,14 +1,14 @@
 /* The core of the FMI frame, shared by FMI 2.0 (fmi2_frame.c) and FMI 3.0 (fmi3_frame.c).
  *
  * A model (model.h) supplies start values, initialization, doStep, events and outputs; the core
- * owns what both versions of the standard ask alike: the instance, its state machine (each function
- * allowed in a set of states, FMI 2.0 Sec. 4.2.4, FMI 3.0 Sec. 4.2), logging, value references and
- * their checks, the values by type, input polynomials, the FMU state as a plain copy of FmuState and
- * its checked serialization, doStep and Event Mode. A version frame is a thin layer over it: its
- * function signatures, its callbacks, its argument checks, its state transitions. The functions
- * pass their FMI names in ("fmi2SetReal", "fmi3SetFloat64"), so that each sentence names the
- * function called. Hidden, as variables.h is: only the FMI functions are exported.
- * No global mutable state: an instance owns everything it uses. */
+ * owns what both versions of the standard ask alike: the instance, its state machine (each
+ * function allowed in a set of states: FMI 2.0 Sec. 4.2.4, FMI 3.0's Co-Simulation state machine),
+ * logging, value references and their checks, the values by type, input polynomials, the FMU
+ * state as a plain copy of FmuState and its checked serialization, doStep and Event Mode. A
+ * version frame is a thin layer over it: its function signatures, its callbacks, its argument
+ * checks, its state transitions. The functions pass their FMI names in ("fmi2SetReal",
+ * "fmi3SetFloat64"), so that each sentence names the function called. Hidden, as variables.h is:
+ * only the FMI functions are exported. No global mutable state: an instance owns everything it uses. */
 #ifndef COSIM_FRAME_H
 #define COSIM_FRAME_H
 
