@@ -105,6 +105,12 @@ class Component(abc.ABC):
         end of the last step (the current values where it had none there)."""
         return self.reader(names)
 
+    def step_on(self, t: float, h: float) -> StepReport:
+        """A step on from an event the master does not stop at (one that :attr:`returns_early`
+        returned at): as step, but pre_reader keeps the values before that event unless this step
+        ends at another one."""
+        return self.step(t, h)
+
     def get(self, name: str) -> float:
         return self.reader([name])()[0]
 
@@ -604,6 +610,13 @@ class FMI3Component(FMUComponent):
         if self._pre_snap is not None or self.fmu.time < t + h:
             return StepReport(later=(Event(self.fmu.time, self.name, EventKind.STATE),))
         return QUIET
+
+    def step_on(self, t: float, h: float) -> StepReport:
+        pre = self._pre_snap
+        report = self.step(t, h)
+        if self._pre_snap is None:
+            self._pre_snap = pre
+        return report
 
     def get_state(self, reuse: "_FMUState | None" = None) -> "_FMUState":
         """An owned snapshot (fmi3GetFMUState) with the mode it was taken in and the values before

@@ -400,10 +400,13 @@ class Master:
         return t_end, [reports.get(c.name, QUIET) for c in comps]
 
     def _step_early(self, c: Component, t: float, t_end: float) -> StepReport:
-        """An early-returning component from t towards t_end: on past the events the policy steps over."""
+        """An early-returning component from t towards t_end: on past the events the policy steps
+        over, and past those within coincidence_tol before t_end, which are at t_end (as an FMI 2
+        plant's are: the controller sees them with a time event there)."""
         report = c.step(t, t_end - t)
-        while c.reached < t_end and not (c.locating and any(self._stops(c, e) for e in report.later)):
-            report = _merged(report, c.step(c.reached, t_end - c.reached))
+        while c.reached < t_end and not (c.locating and c.reached < t_end - self.coincidence_tol
+                                         and any(self._stops(c, e) for e in report.later)):
+            report = _merged(report, c.step_on(c.reached, t_end - c.reached))
         return report
 
     def _save(self, reuse: list | None = None) -> list:
@@ -465,6 +468,7 @@ class Master:
         comps = list(self.components.values())
         for c in comps:
             c.locating = self.locate_events and c.name in self.locate
+            c.coincidence_tol = self.coincidence_tol
         # the early-returning ones need no saved state to find their events, unless two of them
         # stop at different events in one step
         self._early = [c for c in comps if c.returns_early]

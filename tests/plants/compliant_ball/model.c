@@ -15,8 +15,9 @@ int model_initialize(FmuState *s, Message *err) {
     return 1;
 }
 
-int model_do_step(FmuState *s, ModelWork *w, double t_end, Message *err) {
+int model_do_step(FmuState *s, ModelWork *w, double t_end, int event_return, Message *err) {
     (void)w;
+    (void)event_return;   /* no events: a foreign-style FMU with its own integrator */
     (void)err;
     double y[2] = {s->r[V_h], s->r[V_v]}, t = s->time, u[NU];
     while (t < t_end) {
