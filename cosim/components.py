@@ -71,6 +71,7 @@ class Component(abc.ABC):
     outputs: dict[str, Port]
     reached: float = math.nan
     returns_early: bool = False              # its step ends at its first event: never rolled back to find one
+    state_events: bool = True                # its steps may report events (a block's never do)
     # an event closer than this to the end of a step is at its end (pre_reader), as two events that
     # close are one event point for the master (its coincidence_tol, the same by default)
     coincidence_tol: float = 1e-9
@@ -646,6 +647,7 @@ class _FMUState:
 
 class BlockComponent(Component):
     held_outputs = True
+    state_events = False
 
     @property
     def reached(self) -> float:

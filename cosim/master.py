@@ -404,8 +404,8 @@ class Master:
         over, and past those within coincidence_tol before t_end, which are at t_end (as an FMI 2
         plant's are: the controller sees them with a time event there)."""
         report = c.step(t, t_end - t)
-        while c.reached < t_end and not (c.locating and c.reached < t_end - self.coincidence_tol
-                                         and any(self._stops(c, e) for e in report.later)):
+        while c.reached < t_end and not (c.locating and (report.at_start or c.reached < t_end - self.coincidence_tol
+                                                         and any(self._stops(c, e) for e in report.later))):
             report = _merged(report, c.step_on(c.reached, t_end - c.reached))
         return report
 
@@ -472,7 +472,7 @@ class Master:
         # the early-returning ones need no saved state to find their events, unless two of them
         # stop at different events in one step
         self._early = [c for c in comps if c.returns_early]
-        saving = len(self._early) > 1 or any(c.locating and not c.returns_early for c in comps)
+        saving = len(self._early) > 1 or any(c.locating and c.state_events and not c.returns_early for c in comps)
         locating = any(c.locating for c in comps)
         self.events, self._times, self._rows, self._marks = [], [], [], []
         self.steps, self.rollbacks, self._t = 0, 0, start
