@@ -90,8 +90,7 @@ def model_dirs(*roots: Path) -> list[Path]:
 
 # The FMI frame serves every model: its core, shared by both FMI versions, and each version's FMI
 # functions over it, with the validation and messages it shares with the mechanics library; the
-# nonsmooth kernel only plants. A frame file not (yet) in plant_src/common is not staged, and a
-# version whose FMI functions are missing is not built (build_model).
+# nonsmooth kernel only plants.
 FRAME_CORE = ["frame.c", "frame.h"]
 FMI_FRAME = {2: "fmi2_frame.c", 3: "fmi3_frame.c"}
 FRAME_SHARED = ["model.h", "variables.c", "variables.h"]
@@ -107,12 +106,12 @@ MECHANICS_SHARED = ["variables.c", "contact_law.c"]
 def sources_of(model_dir: Path, kind: str, fmi_version: int = 2) -> list[Path]:
     """The shared frame of FMI version `fmi_version` (and for a plant the kernel) from
     plant_src/common, then the model's own."""
-    other_versions = {f for v, f in FMI_FRAME.items() if v != fmi_version}
+    other_frames = {f for v, f in FMI_FRAME.items() if v != fmi_version}
     if kind == "plant":
-        common = [c for c in sorted(COMMON.glob("*.c")) if c.name != MECHANICS_SOURCE and c.name not in other_versions]
+        common = [c for c in sorted(COMMON.glob("*.c")) if c.name != MECHANICS_SOURCE and c.name not in other_frames]
         common += sorted(COMMON.glob("*.h"))
     else:
-        common = [COMMON / f for f in [FMI_FRAME[fmi_version], *FRAME_CORE, *FRAME_SHARED] if (COMMON / f).exists()]
+        common = [COMMON / f for f in [FMI_FRAME[fmi_version], *FRAME_CORE, *FRAME_SHARED]]
     own = sorted(model_dir.glob("*.c")) + sorted(model_dir.glob("*.h"))
     return common + own
 
@@ -426,11 +425,6 @@ class FmuBuild:
     current: bool
 
 
-def buildable_versions(fmi_versions: tuple[int, ...] = FMI_VERSIONS) -> list[int]:
-    """The versions of `fmi_versions` whose FMI functions (:data:`FMI_FRAME`) plant_src/common holds."""
-    return [v for v in fmi_versions if (COMMON / FMI_FRAME[v]).exists()]
-
-
 # the folder of binaries/ for this platform, per FMI version (FMI 3.0 names it by the platform tuple)
 BINARY_FOLDER = {2: fmpy.platform, 3: fmpy.platform_tuple}
 
@@ -439,8 +433,7 @@ def build_model(model_dir: Path, out_dir: Path, build_root: Path | None = None, 
                 extra_flags: list[str] = (), fmi_versions: tuple[int, ...] = FMI_VERSIONS) -> tuple[Path, tuple[Path, ...]]:
     """Builds one model folder in each FMI version of `fmi_versions` (:func:`fmu_path` says where);
     returns (the FMU of the first version, the files it rebuilt: FMUs and/or a plant's mechanics
-    library, which goes with the FMI 2.0 FMU, empty when all were up to date). A version whose FMI
-    functions (:data:`FMI_FRAME`) plant_src/common does not hold is not built. ``extra_flags``
+    library, which goes with the FMI 2.0 FMU, empty when all were up to date). ``extra_flags``
     follow CFLAGS (:data:`COUNTER_FLAGS`, :data:`STRICT_FLAGS`) and change the GUID. The sources
     are staged in a directory of this build's own under ``build_root`` (default ``build/``),
     removed afterwards, so that two builds of one model at the same time do not write into each other's."""
@@ -448,14 +441,11 @@ def build_model(model_dir: Path, out_dir: Path, build_root: Path | None = None, 
     spec = load_spec(model_dir / "model.toml")
     out_dir.mkdir(parents=True, exist_ok=True)
     builds = []
-    for version in buildable_versions(fmi_versions):
+    for version in fmi_versions:
         sources = sources_of(model_dir, spec.kind, version)
         guid = compute_guid(spec.path, sources, extra_flags, version)
         fmu = fmu_path(out_dir, spec.model_name, version)
         builds.append(FmuBuild(version, sources, guid, fmu, not force and fmu.exists() and fmu_guid(fmu) == guid))
-    if not builds:
-        raise BuildError(f"{spec.model_name}: plant_src/common has the FMI functions of none of FMI "
-                         f"{', '.join(map(str, fmi_versions))} ({', '.join(FMI_FRAME[v] for v in fmi_versions)})")
     fmi2 = next((b for b in builds if b.fmi_version == 2), None)
     mechanics = mechanics_build(spec, fmi2.guid, out_dir, extra_flags) if spec.kind == "plant" and fmi2 else None
     if mechanics is not None and not force and mechanics.current():
@@ -581,7 +571,7 @@ def build_all(roots: list[Path] | None = None, out_dir: Path | None = None, forc
         fmu, rebuilt = build_model(d, out_dir, build_root=build_root, force=force, extra_flags=extra_flags,
                                    fmi_versions=fmi_versions)
         if log:
-            current = [fmu_path(out_dir, fmu.stem, v) for v in buildable_versions(fmi_versions)]
+            current = [fmu_path(out_dir, fmu.stem, v) for v in fmi_versions]
             for line in [f"built: {shown(p)}" for p in rebuilt] or [f"up to date: {shown(p)}" for p in current]:
                 log(line)
         built.append(fmu)
