@@ -13,7 +13,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import pytest
 
-from cosim.build import ROOT, build_all, build_model, mechanics_build
+from cosim.build import ROOT, build_all, build_model, fmu_path, mechanics_build
 from cosim.fmu import FMU, FMUError
 from cosim.spec import load_spec
 from cosim.mechanics import Mechanics
@@ -163,7 +163,7 @@ def test_the_build_remakes_a_missing_or_stale_library(tmp_path):
     out, stage = tmp_path / "fmus", tmp_path / "build"
     fmu, rebuilt = build_model(src, out, build_root=stage)
     lib = out / "ClearancePair.mechanics.so"
-    assert rebuilt == (fmu, lib) and lib.exists()
+    assert rebuilt == (fmu, lib, fmu_path(out, "ClearancePair", 3)) and lib.exists()
     assert build_model(src, out, build_root=stage)[1] == ()
     assert list(stage.iterdir()) == []
     stamp = fmu.stat().st_mtime_ns
@@ -181,7 +181,7 @@ def test_the_build_remakes_a_missing_or_stale_library(tmp_path):
     lines = []
     build_all([tmp_path / "src"], out, log=lines.append)
     assert lines == [f"built: {lib.relative_to(tmp_path)}"]
-    assert sorted(p.name for p in out.iterdir()) == ["ClearancePair.fmu", "ClearancePair.mechanics.so"]
+    assert sorted(p.name for p in out.iterdir()) == ["ClearancePair.fmu", "ClearancePair.mechanics.so", "fmi3"]
 
 
 def test_two_builds_of_one_model_at_once_do_not_share_a_stage(tmp_path):
@@ -194,7 +194,7 @@ def test_two_builds_of_one_model_at_once_do_not_share_a_stage(tmp_path):
                              ("a", "b")))
     import fmpy
     guids = {fmpy.read_model_description(str(fmu)).guid for fmu, _ in runs}
-    assert len(guids) == 1 and [len(rebuilt) for _, rebuilt in runs] == [2, 2]
+    assert len(guids) == 1 and [len(rebuilt) for _, rebuilt in runs] == [3, 3]   # FMI 2, its library, FMI 3
     for fmu, _ in runs:
         with FMU(fmu) as plant:
             plant.initialize()
