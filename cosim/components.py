@@ -31,6 +31,7 @@ from fmpy.fmi3 import fmi3False, fmi3ValueReference
 
 from . import contract
 from .block import Block
+from .build import input_rate_name
 from .contract import Event, EventKind
 from .errors import ConfigError, SimulationError
 from .fmu import FMU, MAX_EVENT_ITERATIONS, FMUError
@@ -456,7 +457,14 @@ class FMI3Component(FMUComponent):
     Our plants report their events exactly as the FMI 2.0 ones (the kernel's report, read after
     the update); a foreign FMU's event is one :data:`EventKind.STATE` event at ``reached``. A
     foreign FMU without early return is bracketed on its declared indicators as an FMI 2.0 one is.
-    FMI 3.0 has no input derivatives."""
+
+    FMI 3.0 has no input derivatives: our plants declare the rate der(u) of each Real input u as an
+    input of its own (:func:`cosim.build.input_rates`), which holds until set again. An FMU with the
+    rate of every Real input interpolates its inputs (``can_interpolate_inputs``): the rates are
+    not among its :attr:`inputs` (``input_rates`` maps each input to its rate) and a writer with
+    derivatives sets them with the inputs, in the same fmi3SetFloat64 call, as FMI 2.0's
+    fmi2SetRealInputDerivatives of order 1 (a missing derivative: 0, as FMI 2.0's fmi2SetReal
+    leaves it). An FMU without them (a controller, a foreign FMU) holds its inputs over a step."""
 
     can_interpolate_inputs = False
 
@@ -466,7 +474,13 @@ class FMI3Component(FMUComponent):
         self._inputs_in_event_mode = False  # inputs set since the last event iteration
         self._pre_snap = None               # the planned reads just before the events at the end of the last step
         super().__init__(name, fmu, parameters, indicators, indicator_tol)
-        self.can_interpolate_inputs = False
+        reals = [u for u, port in self.inputs.items() if port.type == "Real"]
+        rates = {input_rate_name(u) for u in reals} & set(reals)
+        rated = [u for u in reals if u not in rates]
+        self.can_interpolate_inputs = bool(rated) and all(input_rate_name(u) in rates for u in rated)
+        self.input_rates = {u: input_rate_name(u) for u in rated} if self.can_interpolate_inputs else {}
+        for rate in self.input_rates.values():
+            del self.inputs[rate]
         self.returns_early = fmu.early_return_allowed
         if self.returns_early and self.indicators:
             raise ConfigError(f"indicators of '{name}': its FMI 3.0 FMU returns early at its own events, so its steps "
@@ -509,15 +523,23 @@ class FMI3Component(FMUComponent):
         return read
 
     def writer(self, names: list[str], with_derivatives: bool):
-        comp, n = self._c, len(names)
-        vrs, size = (fmi3ValueReference * n)(*[self._vr[x] for x in names]), c_size_t(n)
+        """Sets the inputs `names`; with derivatives (where the FMU has their rates) their rates
+        der(u) too, after them in the same call."""
+        k = len(names)
+        with_rates = with_derivatives and self.can_interpolate_inputs and all(u in self.input_rates for u in names)
+        targets = [*names, *(self.input_rates[u] for u in names)] if with_rates else names
+        comp, n = self._c, len(targets)
+        vrs, size = (fmi3ValueReference * n)(*[self._vr[x] for x in targets]), c_size_t(n)
         values = (c_double * n)()
         set_float64 = self._fmi.fmi3SetFloat64
+        no_rates = [0.0] * k
 
         def write(vals, ds=None):
             self._snap = None
             self._inputs_in_event_mode |= self._event_mode
-            values[:] = vals
+            values[:k] = vals
+            if with_rates:
+                values[k:] = no_rates if ds is None else [0.0 if d is None else d for d in ds]
             if set_float64(comp, vrs, size, values, size) > 1:
                 raise self._failed("fmi3SetFloat64")
         return write

@@ -4,7 +4,8 @@
 Every FMI 3.0 FMU of the tree is valid for fmpy's validator (schema, variables, ModelStructure,
 buildDescription.xml); read back by fmpy, it describes the variables of the FMI 2.0 one (names,
 value references, types, causality, variability, units, start values, bounds, output
-dependencies, initial unknowns, contacts) plus FMI 3.0's independent variable; its sources are the
+dependencies, initial unknowns, contacts) plus FMI 3.0's independent variable and, for a plant, the
+rate der(u) of each input u (FMI 3.0 has no input derivatives), in u's unit per second; its sources are the
 FMI 2.0 ones with the other version's FMI functions and headers; its instantiationToken is not the
 FMI 2.0 GUID. The BouncingBall (dropped from rest: first impact at t1 = sqrt(2 h0 / g), then
 h = e g t1 s - g s^2 / 2, s = t - t1) stepped to t = 1 without early return gives the same numbers
@@ -48,11 +49,12 @@ def both(fmus) -> dict[str, dict[int, str]]:
     return out
 
 
-def described(md, drop_independent: bool = False) -> list[tuple]:
-    """What a modelDescription says of each variable, FMI 2.0 types named as FMI 3.0's."""
+def described(md, drop: tuple = ()) -> list[tuple]:
+    """What a modelDescription says of each variable but those named in `drop`, FMI 2.0 types named
+    as FMI 3.0's."""
     rows = []
     for x in md.modelVariables:
-        if drop_independent and x.causality == "independent":
+        if x.name in drop:
             continue
         rows.append((x.name, x.valueReference, FMI3_TYPE.get(x.type, x.type), x.causality, x.variability, x.initial,
                      x.unit, x.description, x.start, x.min, x.max))
@@ -73,17 +75,36 @@ def test_fmi3_fmu_is_valid_and_describes_the_fmi2_variables(both, name, tmp_path
     md2, md3 = (fmpy.read_model_description(paths[v]) for v in (2, 3))
     assert (md2.fmiVersion, md3.fmiVersion) == ("2.0", "3.0")
     assert md3.guid != md2.guid          # fmpy reads FMI 3.0's instantiationToken as guid
-    assert described(md3, drop_independent=True) == described(md2)
+    plant = SPECS[name].kind == "plant"
+    inputs = [x for x in md2.modelVariables if x.causality == "input"]
+    rates = [f"der({u.name})" for u in inputs] if plant else []
+    assert described(md3, drop=(TIME_VARIABLE, *rates)) == described(md2)
     assert structure(md3) == structure(md2)
     # FMI 3.0's independent variable, after the spec's value references
     (time,) = [x for x in md3.modelVariables if x.causality == "independent"]
     assert (time.name, time.type, time.unit, time.valueReference) == (TIME_VARIABLE, "Float64", "s",
                                                                      len(md2.modelVariables))
     assert time.start is None and time.initial is None
+    # a plant's input rates der(u), after time, in u's unit per second (base units: s^-1 more)
+    n = len(md2.modelVariables)
+    assert [x.name for x in md3.modelVariables if x.causality == "input"] == [u.name for u in inputs] + rates
+    base = {d.name: [getattr(d.baseUnit, k) for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad")]
+            for d in md3.unitDefinitions}
+    per_second = [0, 0, -1, 0, 0, 0, 0, 0]
+    for i, (u, rate) in enumerate(zip(inputs, rates)):
+        (x,) = [x for x in md3.modelVariables if x.name == rate]
+        assert (x.valueReference, x.type, x.causality, x.variability, float(x.start)) == (
+            n + 1 + i, "Float64", "input", "continuous", 0.0)
+        assert x.initial == u.initial                # fmpy's default for an input
+        assert x.description.startswith(f"rate of {u.name} over the coming step: {u.name} acts as {u.name} + {rate} "
+                                        f"(t - t_set)") and f"setting {u.name} keeps it" in x.description
+        if u.unit is None:
+            assert x.unit is None
+        else:
+            assert [a + b for a, b in zip(base[u.unit], per_second)] == base[x.unit], (u.unit, x.unit)
     experiment = [(x.startTime, x.stopTime, x.stepSize, x.tolerance) for x in (md2.defaultExperiment, md3.defaultExperiment)]
     assert experiment[0] == experiment[1]
     cs2, cs3 = md2.coSimulation, md3.coSimulation
-    plant = SPECS[name].kind == "plant"
     assert cs3.modelIdentifier == cs2.modelIdentifier == name
     assert cs3.canHandleVariableCommunicationStepSize and cs3.canGetAndSetFMUstate and cs3.canSerializeFMUstate
     assert cs3.maxOutputDerivativeOrder == cs2.maxOutputDerivativeOrder == (1 if plant else 0)

@@ -7,9 +7,14 @@
  * eventHandlingNeeded = true, the outputs the pre-event ones, the event applied by
  * fmi3UpdateDiscreteStates; without Event Mode with the event handled. Without early return it
  * steps through every event, as FMI 2.0 does. Float64, Int32 and Boolean are the spec's Real,
- * Integer and Boolean; the FMU has no variables of the other types. Inputs are piecewise
- * constant: a value set at a point holds from there (FMI 3.0 has no input derivatives), in Event
- * Mode from the event's instant. */
+ * Integer and Boolean; the FMU has no variables of the other types. An input set at a point acts
+ * from there, in Event Mode from the event's instant. FMI 3.0 has no input derivatives: a plant,
+ * whose kernel integrates its inputs as polynomials in time, has for each Real input u an input
+ * der(u) of its own after time (VR_INPUT_RATES + i), u's rate: u acts as u + der(u) (t - t_set),
+ * t_set the time u or der(u) was last set. Setting der(u) is FMI 2.0's fmi2SetRealInputDerivatives
+ * of order 1 (the core's, re-expansion included); unlike FMI 2.0's derivatives, der(u) holds until
+ * set again, so that setting u keeps it (and an importer that sets u alone holds the last rate). A
+ * controller has no rates: its inputs are piecewise constant. */
 #include <limits.h>
 #include <stdint.h>
 #include <stdlib.h>
@@ -30,7 +35,7 @@ static const FrameVersion FMI3 = {
     "fmi3ExitInitializationMode",
     "fmi3EnterInitializationMode",
     "cosimF3",
-    1,
+    1,   /* time and the inputs' rates der(u) */
 };
 
 /* FMI 3.0's logger takes the message as it is */

@@ -165,11 +165,19 @@ static int input_slot(int idx) {
 /* FMI 3.0's independent variable, listed after the spec's variables: read only, s.time */
 static const VarInfo TIME_VARIABLE = {"time", T_REAL, -1, C_LOCAL, V_CONTINUOUS, 0, 0.0, 0.0};
 #define IS_TIME(v) ((v) == &TIME_VARIABLE)
+/* FMI 3.0's rates der(u) of the inputs, after time: index i is input i's slot in du */
+static const VarInfo INPUT_RATES[ALLOC(N_INPUT_RATES)] = INPUT_RATE_VARS;
+static int is_rate(const VarInfo *v) {
+    for (int i = 0; i < N_INPUT_RATES; i++) if (v == &INPUT_RATES[i]) return 1;
+    return 0;
+}
+#define IS_RATE(v) is_rate(v)
 #else
 #define IS_TIME(v) 0
+#define IS_RATE(v) 0
 #endif
 
-static int n_references(const Instance *in) { return NVARS + (in->version->time_variable ? 1 : 0); }
+static int n_references(const Instance *in) { return NVARS + (in->version->time_and_input_rates ? 1 + N_INPUT_RATES : 0); }
 
 static const VarInfo *lookup(Instance *in, const char *fn, unsigned vr, int type) {
     const char *const *type_names = in->version->type_names;
@@ -178,7 +186,7 @@ static const VarInfo *lookup(Instance *in, const char *fn, unsigned vr, int type
         return NULL;
     }
 #ifdef VR_TIME
-    const VarInfo *v = vr == VR_TIME ? &TIME_VARIABLE : &MODEL_VARS[vr];
+    const VarInfo *v = vr < NVARS ? &MODEL_VARS[vr] : vr == VR_TIME ? &TIME_VARIABLE : &INPUT_RATES[vr - VR_INPUT_RATES];
 #else
     const VarInfo *v = &MODEL_VARS[vr];
 #endif
@@ -235,7 +243,7 @@ FrameStatus frame_get(Instance *in, const char *fn, int type, const unsigned vr[
     for (size_t i = 0; i < n; i++) {
         const VarInfo *v = lookup(in, fn, vr[i], type);
         if (!v) return FRAME_ERROR;
-        if (type == T_REAL) ((double *)values)[i] = IS_TIME(v) ? in->s.time : in->s.r[v->index];
+        if (type == T_REAL) ((double *)values)[i] = IS_TIME(v) ? in->s.time : IS_RATE(v) ? in->s.du[v->index][0] : in->s.r[v->index];
         else if (type == T_INTEGER) ((int *)values)[i] = in->s.z[v->index];
         else if (ctype == AS_BOOL) ((_Bool *)values)[i] = in->s.b[v->index] != 0;
         else ((int *)values)[i] = in->s.b[v->index] ? 1 : 0;
@@ -243,8 +251,33 @@ FrameStatus frame_get(Instance *in, const char *fn, int type, const unsigned vr[
     return FRAME_OK;
 }
 
+/* Derivative `order` of input `slot` from the current time on: FMI 2.0's fmi2SetRealInputDerivatives
+ * and FMI 3.0's der(u) (order 1). The polynomial is re-expanded about the current communication
+ * point, so that a derivative set here continues it: value and lower derivatives carry over. */
+static void set_input_derivative(Instance *in, int slot, int order, double value) {
+    if (in->s.t_input[slot] != in->s.time) {
+        double u[ALLOC(NU)], tau = in->s.time - in->s.t_input[slot], d[MAX_INPUT_ORDER];
+        frame_inputs_at(&in->s, in->s.time, u);
+        for (int k = 0; k < MAX_INPUT_ORDER; k++) {
+            double sum = 0.0, p = 1.0;
+            for (int j = k; j < MAX_INPUT_ORDER; j++) {
+                sum += in->s.du[slot][j] * p;
+                p *= tau / (j - k + 1);
+            }
+            d[k] = sum;
+        }
+        in->s.r[IDX_INPUT[slot]] = u[slot];
+        memcpy(in->s.du[slot], d, sizeof d);
+        in->s.t_input[slot] = in->s.time;
+    }
+    in->s.du[slot][order - 1] = value;
+}
+
 /* An input set while stepping must be a finite number (parameters and inputs set before are
- * checked at the end of Initialization Mode, all at once). */
+ * checked at the end of Initialization Mode, all at once). Setting an input starts its polynomial
+ * anew at the current time: FMI 2.0 zeroes its derivatives (they go with the value they were set
+ * after), FMI 3.0 keeps its rate der(u), an input that holds until set again (the higher
+ * derivatives, which FMI 3.0 cannot set, are zero). */
 static int set_real(Instance *in, const char *fn, const VarInfo *v, double value) {
     if (v->causality == C_INPUT) {
         int slot = input_slot(v->index);
@@ -253,11 +286,21 @@ static int set_real(Instance *in, const char *fn, const VarInfo *v, double value
             return 0;
         }
         if (slot >= 0) {
-            for (int k = 0; k < MAX_INPUT_ORDER; k++) in->s.du[slot][k] = 0.0;
+            for (int k = in->version->time_and_input_rates ? 1 : 0; k < MAX_INPUT_ORDER; k++) in->s.du[slot][k] = 0.0;
             in->s.t_input[slot] = in->s.time;
         }
     }
     in->s.r[v->index] = value;
+    return 1;
+}
+
+/* FMI 3.0's der(u): never checked later (it is not a variable of the spec), so checked in every state */
+static int set_input_rate(Instance *in, const char *fn, const VarInfo *v, double value) {
+    if (!isfinite(value)) {
+        frame_fail(in, fn, "input '%s' = %g must be a finite number", v->name, value);
+        return 0;
+    }
+    set_input_derivative(in, v->index, 1, value);
     return 1;
 }
 
@@ -267,7 +310,8 @@ FrameStatus frame_set(Instance *in, const char *fn, int type, const unsigned vr[
         if (!v || !settable(in, fn, v)) return FRAME_ERROR;
         if (v->causality == C_PARAMETER) in->s.param_hash = 0;
         if (type == T_REAL) {
-            if (!set_real(in, fn, v, ((const double *)values)[i])) return FRAME_ERROR;
+            double value = ((const double *)values)[i];
+            if (!(IS_RATE(v) ? set_input_rate(in, fn, v, value) : set_real(in, fn, v, value))) return FRAME_ERROR;
         } else {
             int value = ctype == AS_BOOL ? ((const _Bool *)values)[i] : ((const int *)values)[i];
             if (type == T_INTEGER) in->s.z[v->index] = value;
@@ -287,29 +331,12 @@ FrameStatus frame_set_input_derivatives(Instance *in, const char *fn, const unsi
     for (size_t i = 0; i < n; i++) {
         const VarInfo *v = lookup(in, fn, vr[i], T_REAL);
         if (!v) return FRAME_ERROR;
-        int slot = IS_TIME(v) ? -1 : input_slot(v->index);
+        int slot = IS_TIME(v) || IS_RATE(v) ? -1 : input_slot(v->index);
         if (v->causality != C_INPUT || slot < 0) return frame_fail(in, fn, "'%s' is not a Real input", v->name);
         if (order[i] < 1 || order[i] > MAX_INPUT_ORDER)
             return frame_fail(in, fn, "derivative order %d of '%s' is not supported (1 to %d)", order[i], v->name, MAX_INPUT_ORDER);
         if (!isfinite(value[i])) return frame_fail(in, fn, "derivative of '%s' = %g must be a finite number", v->name, value[i]);
-        /* the polynomial is re-expanded about the current communication point, so that a
-         * derivative set here continues it: value and lower derivatives carry over */
-        if (in->s.t_input[slot] != in->s.time) {
-            double u[ALLOC(NU)], tau = in->s.time - in->s.t_input[slot], d[MAX_INPUT_ORDER];
-            frame_inputs_at(&in->s, in->s.time, u);
-            for (int k = 0; k < MAX_INPUT_ORDER; k++) {
-                double sum = 0.0, p = 1.0;
-                for (int j = k; j < MAX_INPUT_ORDER; j++) {
-                    sum += in->s.du[slot][j] * p;
-                    p *= tau / (j - k + 1);
-                }
-                d[k] = sum;
-            }
-            in->s.r[v->index] = u[slot];
-            memcpy(in->s.du[slot], d, sizeof d);
-            in->s.t_input[slot] = in->s.time;
-        }
-        in->s.du[slot][order[i] - 1] = value[i];
+        set_input_derivative(in, slot, order[i], value[i]);
     }
     in->s.outputs_valid = 0;
     return FRAME_OK;

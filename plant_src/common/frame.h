@@ -75,7 +75,10 @@ typedef struct {
     const char *exit_initialization;   /* the function that ends Initialization Mode */
     const char *experiment;         /* the function that takes startTime and stopTime */
     const char *state_magic;        /* 8 bytes that open a serialized state of this version */
-    int time_variable;              /* the model description lists `time` (value reference VR_TIME) */
+    /* 1: the model description lists `time` (value reference VR_TIME) and the rate der(u) of each Real
+     * input u (VR_INPUT_RATES + i), an input of its own that holds until set again: setting u keeps it
+     * (FMI 3.0, which has no input derivatives); 0: neither, and setting u zeroes its derivatives (FMI 2.0) */
+    int time_and_input_rates;
 } FrameVersion;
 
 typedef struct {
@@ -130,7 +133,8 @@ FRAME_INTERNAL FrameStatus frame_initialize(Instance *in, const char *fn);
  * version has checked that vr and values are given when n > 0. */
 FRAME_INTERNAL FrameStatus frame_get(Instance *in, const char *fn, int type, const unsigned vr[], size_t n, void *values, FrameCType ctype);
 /* Sets them (inputs; parameters where settable). Setting an input starts a new polynomial at the
- * current time: its derivatives are zero until set again. */
+ * current time: FMI 2.0: its derivatives are zero until set again; FMI 3.0 (time_and_input_rates):
+ * its rate der(u) is kept. Setting der(u) is frame_set_input_derivatives of order 1. */
 FRAME_INTERNAL FrameStatus frame_set(Instance *in, const char *fn, int type, const unsigned vr[], size_t n, const void *values, FrameCType ctype);
 /* the refusal of a type the FMU has no variables of (nothing asked: OK) */
 FRAME_INTERNAL FrameStatus frame_no_variables(Instance *in, const char *fn, const char *type_name, const unsigned vr[], size_t n);
