@@ -6,7 +6,7 @@
     cosim run SCENARIO [options]          a scenario: CSV, plots, checks (cosim.scenario.Scenario)
     cosim check SCENARIO [--variant V]    run a scenario's checks; exit 0 only if all hold
     cosim regress [SCENARIO ...]          every scenario's checks, each variant
-    cosim simulate FMU [options]          one plant, event-located (cosim.master.simulate_plant)
+    cosim simulate FMU [--fmi 3] [options]  one plant, event-located (cosim.master.simulate_plant)
     cosim demo [--out DIR]                every plant's default experiment and the flagship scenarios
 """
 from __future__ import annotations
@@ -17,7 +17,7 @@ import sys
 import time
 from pathlib import Path
 
-from .build import COUNTER_FLAGS, FMU_DIR, ROOT, BuildError, build_all, find_fmu
+from .build import COUNTER_FLAGS, FMI_VERSIONS, FMU_DIR, ROOT, BuildError, build_all, find_fmu
 from .fmu import FMU, FMUError
 from .errors import ConfigError, SimulationError
 from .scenario import Scenario, ScenarioError
@@ -47,10 +47,10 @@ class Progress:
             print(file=sys.stderr)
 
 
-def _find_fmu(name: str) -> Path:
-    path, known = find_fmu(name)
+def _find_fmu(name: str, fmi_version: int = 2) -> Path:
+    path, known = find_fmu(name, fmi_version=fmi_version)
     if path is None:
-        raise SystemExit(f"cosim: no FMU '{name}' (known: {known})")
+        raise SystemExit(f"cosim: no FMI {fmi_version} FMU '{name}' (known: {known})")
     return path
 
 
@@ -214,7 +214,7 @@ def cmd_list(args) -> int:
 
 
 def cmd_simulate(args) -> int:
-    run_default(_find_fmu(args.fmu), None, _parse_sets(args.set), args.stop, args.step,
+    run_default(_find_fmu(args.fmu, args.fmi), None, _parse_sets(args.set), args.stop, args.step,
                 not args.no_event_location, args.csv, args.plot)
     return 0
 
@@ -279,6 +279,8 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--csv", type=Path, help="write the samples as CSV")
     p.add_argument("--plot", type=Path, help="write a PNG plot")
     p.add_argument("--no-event-location", action="store_true", help="fixed grid: events are not communication points")
+    p.add_argument("--fmi", type=int, choices=FMI_VERSIONS, default=2,
+                   help="the FMU's FMI version: 3 returns early at each event, in event mode (default 2)")
     p.set_defaults(func=cmd_simulate)
     p = sub.add_parser("run", help="run a scenario file")
     p.add_argument("scenario", help="path to a scenario .toml")

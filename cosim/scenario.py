@@ -202,7 +202,7 @@ class Scenario:
         path, known = find_fmu(name, self.path.parent, fmi_version=fmi)
         if path is not None:
             return path
-        raise ScenarioError(f"{self.path}: {where}.fmu = {name!r}: no such FMI {fmi} FMU (known: {known})")
+        raise ScenarioError(f"{self.path}: {where}.fmu = {name!r}: no such FMU{'' if fmi == 2 else ' in FMI 3'} (known: {known})")
 
     def _block(self, ref: str, where: str, params: dict) -> Block:
         file, colon, cls = ref.partition(":")

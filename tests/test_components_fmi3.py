@@ -59,7 +59,7 @@ def step_to_first_event(comp, t, h):
 
 def test_fmi3_returns_early_at_each_impact_with_the_values_before_and_after_it(ball):
     b = ball(3)
-    assert isinstance(b, FMI3Component) and b.returns_early and not b.can_interpolate_inputs
+    assert isinstance(b, FMI3Component) and b.returns_early and b.can_interpolate_inputs
     before, after = b.pre_reader(["h", "v"]), b.reader(["h", "v"])
     energy_before, energy = b.pre_reader(["energy"]), b.reader(["energy"])     # energy: not planned until now
     report = b.step(0.0, 1.0)

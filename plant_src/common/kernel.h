@@ -47,7 +47,7 @@
  *                             at does not depend on that interval at the leading order)
  *   H_MIN_REL                 the smallest step, H_MIN_REL (1 + |t|)
  *   linalg.c                  the pivot tests of Cholesky and Lemke, and the LCP residual check
- *   fmi2_frame.c              a communication point within 1e-12 (1 + |t|) of the FMU's time */
+ *   frame.c                   a communication point within 1e-12 (1 + |t|) of the FMU's time */
 #define VEL_TIME 1e-2
 #define GAP_MONITOR_REL 1e-3
 #define FORCE_CLOSED_REL 1e-12
@@ -170,7 +170,7 @@ KERNEL_INTERNAL void save_mode(const MechState *m, int *closed, double *v_onset)
 KERNEL_INTERNAL const ReplaySlot *replay_find(const KernelWork *w, double t, double h, const double *y,
                                               const MechState *m, unsigned long long params, const InputFunctions *in);
 KERNEL_INTERNAL void replay_store(KernelWork *w, double t, double h, const double *y, const MechState *m,
-                                  unsigned long long params, const InputFunctions *in, double err, const Step *st,
+                                  unsigned long long params, const InputFunctions *in, double err, int clipped, const Step *st,
                                   double event, int gap);
 
 /* ---------------------------------------------------------------- events.c */

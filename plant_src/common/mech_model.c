@@ -166,11 +166,14 @@ static int go_on_pending(Kernel *k, double t_end, int event_return, double *t, M
     return arrive(k, y, t_end, err);
 }
 
-/* One trial step of size h from (t, y): replayed from the record, or computed (its first stage
- * from `start` when that is the same point) with the earliest event on it when accepted. Returns
- * the scaled error norm (<= 1 accepts), -1 if the mechanics failed. */
+/* One trial step of size h from (t, y), cut at a stop if *clipped: replayed from the record, or
+ * computed (its first stage from `start` when that is the same point) with the earliest event on
+ * it when accepted, and then taken again up to that event. The step returned may so end before
+ * t + h at its event (st->h says so; a replayed one may be a longer trial from the same point whose
+ * event lies within h, and *clipped is then its own). Returns the scaled error norm of the trial
+ * of size h (<= 1 accepts), -1 if the mechanics failed. */
 static double trial(Kernel *k, double t, double h, const double *y, const InputFunctions *inputs, Start *start,
-                    Step *st, double *te, int *gap_j) {
+                    Step *st, double *te, int *gap_j, int *clipped) {
     MechState *m = &k->s->model;
     const ReplaySlot *rec = replay_find(k->w, t, h, y, m, k->s->param_hash, inputs);
     if (rec) {
@@ -178,6 +181,7 @@ static double trial(Kernel *k, double t, double h, const double *y, const InputF
         *st = rec->st;
         *te = rec->event;
         *gap_j = rec->gap;
+        *clipped = rec->clipped;
         return rec->err;
     }
     double k0[NY], e = -1.0;
@@ -197,7 +201,23 @@ static double trial(Kernel *k, double t, double h, const double *y, const InputF
     }
     int accepted = e >= 0.0 && e <= 1.0;
     if (accepted) *te = find_event(k, st, &start->ev, gap_j);
-    replay_store(k->w, t, h, y, m, k->s->param_hash, inputs, e, accepted ? st : NULL, *te, *gap_j);
+    /* An event inside the step is located on its dense output, whose error grows with the step's
+     * length: the step is taken again up to the event, cut there as at a stop (its end settled),
+     * and the event located on it is the one reported; where that step ends before the event,
+     * the next one finds it near its start, where a dense output is precise. Either way the event
+     * is found as a host that stepped to it would find it. */
+    if (accepted && *te > t && *te < t + h) {
+        Step cut;
+        Eval cut_last;
+        double cut_e = dopri_trial(k, t, *te - t, y, k0, &cut, &cut_last);
+        if (cut_e >= 0.0 && cut_e <= 1.0) {
+            *st = cut;
+            last = cut_last;
+            *te = find_event(k, &cut, &start->ev, gap_j);
+            *clipped = 1;
+        }
+    }
+    replay_store(k->w, t, h, y, m, k->s->param_hash, inputs, e, *clipped, accepted ? st : NULL, *te, *gap_j);
     if (accepted) {
         /* the last stage was evaluated at the step's end: the next trial's first */
         start->valid = last.ok;
@@ -254,7 +274,10 @@ int model_do_step(FmuState *s, ModelWork *w, double t_end, int event_return, Mes
         Step st;
         double te;
         int gap_j;
-        double e = trial(&k, t, h, y, &inputs, &start, &st, &te, &gap_j);
+        double h_asked = h;
+        double e = trial(&k, t, h, y, &inputs, &start, &st, &te, &gap_j, &clipped);
+        int at_its_event = e >= 0.0 && e <= 1.0 && st.h != h_asked;   /* it ends at its event, before t + h */
+        if (at_its_event) h = st.h;
         if (!(e >= 0.0) || !isfinite(e)) {
             if (t_stop > t_end && t + h > t_end) {
                 /* a step past the communication point failed: stay inside it */
@@ -286,7 +309,7 @@ int model_do_step(FmuState *s, ModelWork *w, double t_end, int event_return, Mes
             m->h_try = fmin(m->h_try, fmax(EVENT_STEP_RATIO * (te - st.t0), 1e-3 * m->h_try));
         m->has_pending = 1;
         m->pending = st;
-        m->pending_end = clipped ? t_stop : st.t0 + st.h;
+        m->pending_end = clipped && !at_its_event ? t_stop : st.t0 + st.h;
         m->pending_stop = clipped;
         m->pending_event = te;
         m->pending_gap = gap_j;

@@ -1,4 +1,4 @@
-/* The variable table's services that the FMI frame (fmi2_frame.c) and a plant's mechanics library
+/* The variable table's services that the FMI frame (frame.c) and a plant's mechanics library
  * (mechanics_lib.c) share, so that both refuse the same values with the same sentence: the look-up
  * of a variable by name and the validation of parameter and input values against the spec's
  * ranges. The sentences themselves go through message_set and message_append (model.h), which

@@ -1,0 +1,152 @@
+"""The master's FMI 3.0 path: components that return early at their events (event mode) instead of
+save, roll back and step again.
+
+Two independent paths must agree: each scenario's `fmi3` variant (its FMUs' FMI 3.0 builds) and its
+FMI 2.0 run (rollback to every located event): the same events, at the same times to 1e-12 s, with
+every check of the scenario holding, and no rollback at all in the FMI 3.0 run. The rows on both
+sides of each event come from two mechanisms (the FMI 2.0 plant's `<v>_pre` outputs, the FMI 3.0
+FMU's values read before fmi3EnterEventMode) and must agree too; on the bouncing ball they are
+checked against the closed form.
+"""
+import math
+
+import numpy as np
+import pytest
+
+from cosim.contract import EventKind
+from cosim.master import AFTER, BEFORE
+from cosim.scenario import Scenario
+
+from conftest import ball_scenario, write_scenario
+
+SCENARIOS = ["billiard_pentagon", "juggler1d_deadbeat", "arm_cyclic_pdplus"]
+
+
+@pytest.fixture(scope="module")
+def runs(fmus):
+    out = {}
+    for name in SCENARIOS:
+        path = f"scenarios/{name}.toml"
+        fmi3 = Scenario(path, "fmi3")
+        out[name] = (Scenario(path).run(), fmi3.run(), fmi3)
+    return out
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_the_fmi3_variant_holds_every_check_without_a_rollback(runs, name):
+    fmi2, fmi3, scenario = runs[name]
+    failed = [str(c) for c in scenario.evaluate(fmi3) if not c.passed]
+    assert failed == []
+    assert fmi3.rollbacks == 0 and fmi2.rollbacks > 0
+    assert len(fmi3.events) > 8
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_the_fmi3_events_are_the_fmi2_ones_to_1e_12(runs, name):
+    fmi2, fmi3, _ = runs[name]
+    assert [(e.component, e.kind, e.contact) for e in fmi3.events] == [(e.component, e.kind, e.contact) for e in fmi2.events]
+    worst = max(abs(a.t - b.t) for a, b in zip(fmi2.events, fmi3.events))
+    assert worst <= 1e-12, f"event times differ by {worst:.3g} s"
+
+
+def test_both_rows_of_every_billiard_impact_agree_between_the_versions(runs):
+    """The row before each impact shows the pre-impact velocity (FMI 2: v_pre; FMI 3: read before
+    event mode), the row after it the post-impact one: equal in both runs (the FMI 2 one with the
+    same C controller, its `fmu` variant), and the speed is kept (e = 1) while the normal component
+    is reversed. Every other row is the same in both to 1e-12."""
+    fmi3 = runs["billiard_pentagon"][1]
+    fmi2 = Scenario("scenarios/billiard_pentagon.toml", "fmu").run()
+    assert np.array_equal(fmi2.time, fmi3.time) and np.array_equal(fmi2.side, fmi3.side)
+    rows = fmi2.side != BEFORE
+    for name in ("plant.x", "plant.y", "plant.vx", "plant.vy", "controller.ux", "controller.uy"):
+        np.testing.assert_allclose(fmi3[name][rows], fmi2[name][rows], rtol=0, atol=1e-12)
+    for result in (fmi2, fmi3):
+        assert result.side is not None
+    rows = {}
+    for key, result in (("2", fmi2), ("3", fmi3)):
+        impacts = result.event_times("plant")
+        before, after = [], []
+        for t in impacts:
+            at = np.flatnonzero(np.abs(result.time - t) <= 1e-9)
+            sides = result.side[at]
+            before.append(at[sides == BEFORE][-1])
+            after.append(at[sides == AFTER][-1])
+        rows[key] = (np.array(before), np.array(after), result)
+    (b2, a2, r2), (b3, a3, r3) = rows["2"], rows["3"]
+    assert len(b2) == len(b3) == 12        # two in the transient, then one at each integer from 1 to 10
+    for name in ("plant.vx", "plant.vy", "plant.x", "plant.y"):
+        np.testing.assert_allclose(r3[name][a3], r2[name][a2], rtol=0, atol=1e-12)
+    for name in ("plant.vx", "plant.vy"):
+        np.testing.assert_allclose(r3[name][b3], r2[name][b2], rtol=0, atol=1e-12)
+    # An impact within the coincidence (1e-9 s) before a time event is at that event's point (t = 3, 4
+    # here). The row before it shows the positions at the impact in FMI 3 (read before event mode),
+    # and in FMI 2 those at the point (the plant went on past the impact, its v_pre kept): they
+    # differ by the speed times that interval, and by no more.
+    gap = np.abs(r3.time[b3] - np.array(r3.event_times("plant")))
+    speed = np.hypot(r2["plant.vx"][a2], r2["plant.vy"][a2])
+    for name in ("plant.x", "plant.y"):
+        assert np.all(np.abs(r3[name][b3] - r2[name][b2]) <= speed * gap + 1e-12)
+    # the impact law on the FMI 3 rows, whose row before holds the position at the impact itself
+    for r, b, a in ((r3, b3, a3),):
+        x, y = r["plant.x"][b], r["plant.y"][b]
+        vb = np.c_[r["plant.vx"][b], r["plant.vy"][b]]
+        va = np.c_[r["plant.vx"][a], r["plant.vy"][a]]
+        normal = np.c_[x, y] / np.hypot(x, y)[:, None]
+        np.testing.assert_allclose(np.hypot(*va.T), np.hypot(*vb.T), rtol=1e-12)
+        np.testing.assert_allclose(np.sum(va * normal, 1), -np.sum(vb * normal, 1), rtol=0, atol=1e-12)
+        assert np.all(np.sum(vb * normal, 1) > 0.1)      # it was moving out, into the wall
+
+
+G = 9.81
+
+
+def test_the_ball_through_the_fmi3_master_against_the_closed_form(tmp_path, fmus):
+    """BouncingBall (e = 0.8, h0 = 1) as FMI 3.0 through the master: every impact a point of its own
+    at t_k = t_1 (1 + 2 e (1 - e^(k-1)) / (1 - e)), the row before with v = -e^(k-1) sqrt(2 g h0),
+    the row after with +e^k sqrt(2 g h0); no rollback; the same times as the FMI 2.0 run."""
+    text = ball_scenario("e = 0.8, h0 = 1.0", stop=3.0, step=0.01)
+    fmi3 = write_scenario(tmp_path, text.replace('fmu = "BouncingBall"', 'fmu = "BouncingBall"\nfmi = 3'))
+    r3 = fmi3.run()
+    r2 = write_scenario(tmp_path, text).run()
+    e, t1, v1 = 0.8, math.sqrt(2.0 / G), math.sqrt(2.0 * G)
+    times = r3.event_times("ball")
+    k = np.arange(1, len(times) + 1)
+    assert len(times) == 6
+    np.testing.assert_allclose(times, t1 * (1 + 2 * e * (1 - e ** (k - 1)) / (1 - e)), rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(times, r2.event_times("ball"))
+    assert r3.rollbacks == 0 and r2.rollbacks == 6
+    for j, t in enumerate(times):
+        at = np.flatnonzero(r3.time == t)
+        side = r3.side[at]
+        assert list(side) == [BEFORE, AFTER]
+        assert r3["ball.v"][at[0]] == pytest.approx(-e ** j * v1, abs=1e-12)
+        assert r3["ball.v"][at[1]] == pytest.approx(e ** (j + 1) * v1, abs=1e-12)
+        assert r3["ball.h"][at[0]] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_events_the_policy_steps_over_reach_the_point_after_them(tmp_path, fmus):
+    """With min_interval longer than the flights, the FMI 3.0 FMU returns early at each impact and
+    the master steps on without making it a point (as the FMI 2.0 run steps through it): every
+    impact is logged at its closed-form time (the FMI 2.0 run, stepping through several, logs the
+    first and last of each step, at the same times), and the grid points hold the same values."""
+    text = ball_scenario("e = 0.5, h0 = 1.0", stop=3.0, step=0.25) + "[events]\nmin_interval = 1.0\n"
+    r3 = write_scenario(tmp_path, text.replace('fmu = "BouncingBall"', 'fmu = "BouncingBall"\nfmi = 3')).run()
+    r2 = write_scenario(tmp_path, text).run()
+    impacts2, impacts3 = r2.event_times("ball"), r3.event_times("ball")
+    e, t1 = 0.5, math.sqrt(2.0 / G)
+    k = np.arange(1, len(impacts3) + 1)
+    np.testing.assert_allclose(impacts3, t1 * (1 + 2 * e * (1 - e ** (k - 1)) / (1 - e)), rtol=0, atol=1e-12)
+    assert len(impacts3) == r3["ball.impacts"][-1] > 10
+    assert set(impacts2) <= set(impacts3) and len(impacts2) >= 4
+    # the located ones are points; the others only logged
+    points3 = set(r3.time[r3.side == AFTER])
+    assert 0 < len(points3) < len(impacts3)
+    grid = r3.side == 0
+    np.testing.assert_allclose(r3["ball.h"][grid], r2["ball.h"][r2.side == 0], rtol=0, atol=1e-12)
+
+
+def test_an_fmi_version_the_build_does_not_make_is_refused_with_a_sentence(tmp_path, fmus):
+    from cosim.scenario_schema import ScenarioError
+    text = ball_scenario("e = 0.8").replace('fmu = "BouncingBall"', 'fmu = "BouncingBall"\nfmi = 4')
+    with pytest.raises(ScenarioError, match=r"components.ball.fmi = 4: the FMI version of an FMU component, 2 or 3"):
+        write_scenario(tmp_path, text)
