@@ -318,15 +318,18 @@ class FMUComponent(Component):
         place = None if grouped == list(range(len(names))) else [grouped.index(i) for i in range(len(names))]
         return [(fn, vrs, n, buf) for fn, vrs, n, buf, _ in calls], place
 
+    _SIZES_OF_VALUES = False      # the get functions take the number of values too (FMI 3.0)
+
     def _direct_reader(self, names: list[str]):
         """One FMI call per variable type, into buffers allocated once."""
         fns, place = self._typed_calls(names)
         comp = self._c
+        calls = [(fn, (comp, vrs, n, buf, n) if self._SIZES_OF_VALUES else (comp, vrs, n, buf), buf) for fn, vrs, n, buf in fns]
 
         def read():
             out = []
-            for fn, vrs, n, buf in fns:
-                if fn(comp, vrs, n, buf) > 1:
+            for fn, args, buf in calls:
+                if fn(*args) > 1:
                     raise self._failed(fn.__name__)
                 out += buf[:]
             return out if place is None else [out[k] for k in place]
@@ -508,19 +511,7 @@ class FMI3Component(FMUComponent):
         self._event_mode = self._inputs_in_event_mode = False
         self._pre_snap = None
 
-    def _direct_reader(self, names: list[str]):
-        """One FMI call per variable type, into buffers allocated once (fmi3Get* take nValues too)."""
-        fns, place = self._typed_calls(names)
-        comp = self._c
-
-        def read():
-            out = []
-            for fn, vrs, n, buf in fns:
-                if fn(comp, vrs, n, buf, n) > 1:
-                    raise self._failed(fn.__name__)
-                out += buf[:]
-            return out if place is None else [out[k] for k in place]
-        return read
+    _SIZES_OF_VALUES = True
 
     def writer(self, names: list[str], with_derivatives: bool):
         """Sets the inputs `names`; with derivatives (where the FMU has their rates) their rates
