@@ -15,7 +15,10 @@ An event is an :class:`Event` ``(t, component, kind, contact)``:
   names the indicator), a time event announced by a component, the start of a run.
 
 FMI 2.0 has no way for an FMU to return early at an event, so a plant FMU tells the master
-what happened in its last ``doStep`` through discrete outputs (:data:`STEP_OUTPUTS`): the number
+what happened in its last ``doStep`` through discrete outputs (:data:`STEP_OUTPUTS`). An FMI 3.0
+plant FMU says when in the standard's terms (``fmi3DoStep`` returns early at the event, with
+``eventHandlingNeeded``, and Event Mode applies it) and keeps the same outputs, read after
+``fmi3UpdateDiscreteStates``, to say which kind on which contact. The outputs: the number
 of events, the time of the first one after the step's start, the time of the last one, and for
 each kernel kind three masks of contacts (bit j for the j-th contact of the spec): the contacts
 that had such an event at the step's start, at its first event instant after the start, and at
@@ -24,8 +27,10 @@ event at a step's start or end: two kinds at one instant on two contacts are two
 merged. A step the master does not cut at its events (a fixed grid, or an accumulation stepped
 over) reports its first and last event instants exactly, and counts the events between them.
 
-The pre-event convention: at an impact the kernel keeps the velocities just before it in the
-outputs ``<v>_pre`` (:data:`PRE_SUFFIX`); the master records them on the row before the event.
+The pre-event convention (FMI 2.0): at an impact the kernel keeps the velocities just before it in
+the outputs ``<v>_pre`` (:data:`PRE_SUFFIX`); the component reads them for the row before the event
+(:meth:`cosim.components.Component.pre_reader`). In FMI 3.0 the row before the event is every
+output read before Event Mode.
 """
 from __future__ import annotations
 
