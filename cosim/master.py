@@ -383,28 +383,31 @@ class Master:
         comps = self.components.values()
         if not self._early:
             return t_end, [c.step(t, t_end - t) for c in comps]
-        reports = {}
+        planned, reports = t_end, {}
         for i, c in enumerate(self._early):
-            reports[c.name] = self._step_early(c, t, t_end)
+            if t_end == t:           # one stopped at t itself: the others stay there
+                break
+            reports[c.name] = self._step_early(c, t, t_end, planned)
             if c.reached < t_end:
                 t_end = c.reached
                 for d in self._early[:i]:
                     if d.reached > t_end:
                         d.set_state(self._early_saved[d.name])
                         self.rollbacks += 1
-                        reports[d.name] = self._step_early(d, t, t_end)
+                        reports[d.name] = self._step_early(d, t, t_end, planned) if t_end > t else QUIET
         if t_end > t:
             for c in comps:
                 if not c.returns_early:
                     reports[c.name] = c.step(t, t_end - t)
         return t_end, [reports.get(c.name, QUIET) for c in comps]
 
-    def _step_early(self, c: Component, t: float, t_end: float) -> StepReport:
+    def _step_early(self, c: Component, t: float, t_end: float, planned: float) -> StepReport:
         """An early-returning component from t towards t_end: on past the events the policy steps
-        over, and past those within coincidence_tol before t_end, which are at t_end (as an FMI 2
-        plant's are: the controller sees them with a time event there)."""
+        over, and past those within coincidence_tol before the planned point (a grid point or a
+        time event), which are at that point as an FMI 2 plant's are (the controller sees them with
+        a time event there); an end that another's early return cut short is no such point."""
         report = c.step(t, t_end - t)
-        while c.reached < t_end and not (c.locating and (report.at_start or c.reached < t_end - self.coincidence_tol
+        while c.reached < t_end and not (c.locating and (report.at_start or c.reached < planned - self.coincidence_tol
                                                          and any(self._stops(c, e) for e in report.later))):
             report = _merged(report, c.step_on(c.reached, t_end - c.reached))
         return report
@@ -500,11 +503,12 @@ class Master:
                     saved = self._save(saved)
                     self._early_saved = {c.name: s for c, s in zip(comps, saved)}
                 t_reached, reports = self._step(t, t_next)                                     # step
+                t_planned = t_next
                 if t_reached < t_next:       # an early return at an event: the point moves to it
                     t_next, timed = t_reached, []
                 quiet = not timed and reports == self._quiet
                 if locating and not quiet:                                       # report, roll back
-                    t_next, timed, reports = self._locate(t, t_next, timed, saved, reports, stop)
+                    t_next, timed, reports = self._locate(t, t_next, timed, saved, reports, stop, t_planned)
                     if t_next == t:
                         continue            # events at t itself, delivered there: the step is taken again
                 found = [] if quiet else [e for r in reports if r is not QUIET for e in (*r.at_start, *r.later)
@@ -532,7 +536,7 @@ class Master:
                       marks == BEFORE, {c.name for c in comps if c.held_outputs})
 
     def _locate(self, t: float, t_next: float, timed: list[Event], saved: list, reports: list[StepReport],
-                stop: float) -> tuple[float, list[Event], list[StepReport]]:
+                stop: float, t_planned: float) -> tuple[float, list[Event], list[StepReport]]:
         """After the step from t to t_next, with the states saved before it: events at t itself are
         delivered there (returns t as the next point: the step is to be taken again); an event inside
         the step that the policy locates rolls every component back and steps them all to it; an
@@ -549,7 +553,9 @@ class Master:
             self._delivered.update(fresh)
             self._event_at_start(t, fresh)
             return t, [], reports
-        t_ev = self._earliest(reports, t_next - self.coincidence_tol)
+        # an event within the coincidence before the planned point is at it; one before an end that an
+        # early return cut short is located on its own, as in a run without early returns
+        t_ev = self._earliest(reports, min(t_next, t_planned - self.coincidence_tol))
         if t_ev < math.inf:
             self._restore(saved)
             self.rollbacks += 1

@@ -231,6 +231,9 @@ class Scenario:
                     fmu = FMU(path, instance_name=name)
                     if pool is not None:
                         pool[key] = fmu
+                if "fmi" in spec and int(fmu.fmi_version[0]) != spec["fmi"]:
+                    raise ScenarioError(f"{self.path}: {where}.fmi = {spec['fmi']}, but {path} is an FMI {fmu.fmi_version} "
+                                        f"FMU: give its FMI {spec['fmi']}.0 build, or drop 'fmi'")
                 for pname, value in params.items():
                     if not of_type(value, NUM + BOOL):
                         raise ScenarioError(f"{self.path}: {where}.parameters.{pname} = {value!r} must be a number")

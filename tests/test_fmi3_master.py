@@ -56,7 +56,10 @@ def test_both_rows_of_every_billiard_impact_agree_between_the_versions(runs):
     is reversed. Every other row is the same in both to 1e-12."""
     fmi3 = runs["billiard_pentagon"][1]
     fmi2 = Scenario("scenarios/billiard_pentagon.toml", "fmu").run()
-    assert np.array_equal(fmi2.time, fmi3.time) and np.array_equal(fmi2.side, fmi3.side)
+    # the same points; an FMI 2 point at an event is the master's time of it, which may be an ulp from
+    # the FMU's own (the step there ends at t + (t_event - t)), an FMI 3 one is lastSuccessfulTime
+    assert np.array_equal(fmi2.side, fmi3.side)
+    np.testing.assert_allclose(fmi3.time, fmi2.time, rtol=0, atol=4 * np.finfo(float).eps * 10)
     rows = fmi2.side != BEFORE
     for name in ("plant.x", "plant.y", "plant.vx", "plant.vy", "controller.ux", "controller.uy"):
         np.testing.assert_allclose(fmi3[name][rows], fmi2[name][rows], rtol=0, atol=1e-12)

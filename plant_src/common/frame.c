@@ -122,6 +122,8 @@ FrameStatus frame_setup_experiment(Instance *in, const char *fn, int tolerance_d
     if (!isfinite(start_time)) return frame_fail(in, fn, "startTime = %g must be finite", start_time);
     if (tolerance_defined && !(tolerance > 0.0 && tolerance < 1.0))
         return frame_fail(in, fn, "tolerance = %g must be in (0, 1)", tolerance);
+    if (stop_time_defined && !(stop_time >= start_time))   /* NaN too */
+        return frame_fail(in, fn, "stopTime = %g must be a number >= startTime = %g", stop_time, start_time);
 #ifdef R_RTOL
     if (tolerance_defined) in->s.r[R_RTOL] = tolerance;
 #endif

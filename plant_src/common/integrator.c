@@ -129,23 +129,12 @@ const ReplaySlot *replay_find(const KernelWork *w, double t, double h, const dou
     if (!w) return NULL;
     for (int n = 0; n < REPLAY_SLOTS; n++)
         if (same_key(&w->slot[n], t, h, y, m, params, in)) return &w->slot[n];
-    /* A host that rolls back to the start of an accepted step and steps to the event located on
-     * it asks for a shorter step ending at the event: the recorded step holds it, and serving the
-     * event from its dense output gives the state at the event that the first pass found (and an
-     * FMI 3.0 early return gives), where a new, shorter step would give another one by rounding. */
-    double t_end = t + h;
-    for (int n = 0; n < REPLAY_SLOTS; n++) {
-        const ReplaySlot *r = &w->slot[n];
-        if (r->used && r->h > h && r->err >= 0.0 && r->err <= 1.0 && r->event > t &&
-            r->event <= t_end + T_ROUND * (1.0 + fabs(t_end)) && same_key(r, t, r->h, y, m, params, in))
-            return r;
-    }
     return NULL;
 }
 
 void replay_store(KernelWork *w, double t, double h, const double *y, const MechState *m, unsigned long long params,
                   const InputFunctions *in,
-                  double err, int clipped, const Step *st, double event, int gap) {
+                  double err, const Step *st, double event, int gap) {
     if (!w) return;
     ReplaySlot *r = &w->slot[w->next];
     w->next = (w->next + 1) % REPLAY_SLOTS;
@@ -157,7 +146,6 @@ void replay_store(KernelWork *w, double t, double h, const double *y, const Mech
     r->params = params;
     r->inputs = *in;
     r->err = err;
-    r->clipped = clipped;
     if (st) r->st = *st;
     r->event = event;
     r->gap = gap;

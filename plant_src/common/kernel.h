@@ -170,7 +170,7 @@ KERNEL_INTERNAL void save_mode(const MechState *m, int *closed, double *v_onset)
 KERNEL_INTERNAL const ReplaySlot *replay_find(const KernelWork *w, double t, double h, const double *y,
                                               const MechState *m, unsigned long long params, const InputFunctions *in);
 KERNEL_INTERNAL void replay_store(KernelWork *w, double t, double h, const double *y, const MechState *m,
-                                  unsigned long long params, const InputFunctions *in, double err, int clipped, const Step *st,
+                                  unsigned long long params, const InputFunctions *in, double err, const Step *st,
                                   double event, int gap);
 
 /* ---------------------------------------------------------------- events.c */

@@ -76,7 +76,6 @@ typedef struct {
     unsigned long long params;   /* hash of the parameters (Real, Integer, Boolean) */
     InputFunctions inputs;
     double err;                  /* scaled error norm of the trial, -1 if the mechanics failed */
-    int clipped;                 /* the trial was cut at a stop (its end is not the step size's) */
     Step st;                     /* when accepted (err <= 1) */
     double event;
     int gap;

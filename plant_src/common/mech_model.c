@@ -166,14 +166,11 @@ static int go_on_pending(Kernel *k, double t_end, int event_return, double *t, M
     return arrive(k, y, t_end, err);
 }
 
-/* One trial step of size h from (t, y), cut at a stop if *clipped: replayed from the record, or
- * computed (its first stage from `start` when that is the same point) with the earliest event on
- * it when accepted, and then taken again up to that event. The step returned may so end before
- * t + h at its event (st->h says so; a replayed one may be a longer trial from the same point whose
- * event lies within h, and *clipped is then its own). Returns the scaled error norm of the trial
- * of size h (<= 1 accepts), -1 if the mechanics failed. */
+/* One trial step of size h from (t, y): replayed from the record, or computed (its first stage
+ * from `start` when that is the same point) with the earliest event on it when accepted. Returns
+ * the scaled error norm (<= 1 accepts), -1 if the mechanics failed. */
 static double trial(Kernel *k, double t, double h, const double *y, const InputFunctions *inputs, Start *start,
-                    Step *st, double *te, int *gap_j, int *clipped) {
+                    Step *st, double *te, int *gap_j) {
     MechState *m = &k->s->model;
     const ReplaySlot *rec = replay_find(k->w, t, h, y, m, k->s->param_hash, inputs);
     if (rec) {
@@ -181,7 +178,6 @@ static double trial(Kernel *k, double t, double h, const double *y, const InputF
         *st = rec->st;
         *te = rec->event;
         *gap_j = rec->gap;
-        *clipped = rec->clipped;
         return rec->err;
     }
     double k0[NY], e = -1.0;
@@ -201,23 +197,7 @@ static double trial(Kernel *k, double t, double h, const double *y, const InputF
     }
     int accepted = e >= 0.0 && e <= 1.0;
     if (accepted) *te = find_event(k, st, &start->ev, gap_j);
-    /* An event inside the step is located on its dense output, whose error grows with the step's
-     * length: the step is taken again up to the event, cut there as at a stop (its end settled),
-     * and the event located on it is the one reported; where that step ends before the event,
-     * the next one finds it near its start, where a dense output is precise. Either way the event
-     * is found as a host that stepped to it would find it. */
-    if (accepted && *te > t && *te < t + h) {
-        Step cut;
-        Eval cut_last;
-        double cut_e = dopri_trial(k, t, *te - t, y, k0, &cut, &cut_last);
-        if (cut_e >= 0.0 && cut_e <= 1.0) {
-            *st = cut;
-            last = cut_last;
-            *te = find_event(k, &cut, &start->ev, gap_j);
-            *clipped = 1;
-        }
-    }
-    replay_store(k->w, t, h, y, m, k->s->param_hash, inputs, e, *clipped, accepted ? st : NULL, *te, *gap_j);
+    replay_store(k->w, t, h, y, m, k->s->param_hash, inputs, e, accepted ? st : NULL, *te, *gap_j);
     if (accepted) {
         /* the last stage was evaluated at the step's end: the next trial's first */
         start->valid = last.ok;
@@ -250,12 +230,14 @@ int model_do_step(FmuState *s, ModelWork *w, double t_end, int event_return, Mes
     /* an event left due by the last doStep is applied at this one's start (an importer that did
      * not enter Event Mode) */
     if (!model_handle_event(s, w, err)) return 0;
+    int handled = m->step_events;     /* those are the last doStep's: they do not end this one */
     /* events at the step's start (new inputs that pull a closed contact open it at once) */
     if (!m->has_pending && !(event_return == STEP_THROUGH ? settle(&k, t, -1, err) : at_event(&k, t, -1, event_return, err)))
         return 0;
     Start start = {0};
+    double t_cut = INFINITY;    /* the event that an early return's step is taken again up to */
     /* with early return, the first event instant ends the step (one at its start at once) */
-    while (t < t_end && !(event_return != STEP_THROUGH && (m->step_events > 0 || m->event_due))) {
+    while (t < t_end && !(event_return != STEP_THROUGH && (m->step_events > handled || m->event_due))) {
         if (m->has_pending) {
             if (!go_on_pending(&k, t_end, event_return, &t, err)) return 0;
             continue;
@@ -265,6 +247,7 @@ int model_do_step(FmuState *s, ModelWork *w, double t_end, int event_return, Mes
         double t_stop = !lookahead ? t_end : isfinite(s->stop_time) ? fmax(s->stop_time, t_end) : t_end + LOOKAHEAD * (t_end - m->t_step_start);
         for (int j = 0; j < NC; j++)
             if (m->t_close[j] < t_stop) t_stop = m->t_close[j];
+        if (t_cut < t_stop) t_stop = t_cut;
         if (!(m->h_try > 0.0) || !isfinite(m->h_try)) m->h_try = 1e-3;  /* a state set from outside */
         double h = m->h_try;
         int clipped = t + h >= t_stop;
@@ -274,10 +257,7 @@ int model_do_step(FmuState *s, ModelWork *w, double t_end, int event_return, Mes
         Step st;
         double te;
         int gap_j;
-        double h_asked = h;
-        double e = trial(&k, t, h, y, &inputs, &start, &st, &te, &gap_j, &clipped);
-        int at_its_event = e >= 0.0 && e <= 1.0 && st.h != h_asked;   /* it ends at its event, before t + h */
-        if (at_its_event) h = st.h;
+        double e = trial(&k, t, h, y, &inputs, &start, &st, &te, &gap_j);
         if (!(e >= 0.0) || !isfinite(e)) {
             if (t_stop > t_end && t + h > t_end) {
                 /* a step past the communication point failed: stay inside it */
@@ -299,6 +279,16 @@ int model_do_step(FmuState *s, ModelWork *w, double t_end, int event_return, Mes
             }
             continue;
         }
+        /* An early return ends the step where a host that rolled back would step to the event, and
+         * in the same state: where this doStep's steps stop at its end (new inputs, no look-ahead),
+         * such a host's step to the event is a new step up to it, so the step is taken again up to
+         * the event (its end computed as the host computes the end of the step it asks for);
+         * with look-ahead the host's step replays this one, and the event is served from it. */
+        if (event_return != STEP_THROUGH && !lookahead && t_cut == INFINITY && te > t && te < t + h) {
+            t_cut = t + (te - t);
+            continue;
+        }
+        if (clipped && t_stop == t_cut) t_cut = INFINITY;    /* taken: the event is on it, or after it */
         COUNT(&k, CNT_ACCEPTED);
         if (!clipped || h * fac < m->h_try) m->h_try = h * fac;
         /* A step free of the grid would grow without bound where the error estimate is zero
@@ -309,7 +299,7 @@ int model_do_step(FmuState *s, ModelWork *w, double t_end, int event_return, Mes
             m->h_try = fmin(m->h_try, fmax(EVENT_STEP_RATIO * (te - st.t0), 1e-3 * m->h_try));
         m->has_pending = 1;
         m->pending = st;
-        m->pending_end = clipped && !at_its_event ? t_stop : st.t0 + st.h;
+        m->pending_end = clipped ? t_stop : st.t0 + st.h;
         m->pending_stop = clipped;
         m->pending_event = te;
         m->pending_gap = gap_j;
