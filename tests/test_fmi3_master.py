@@ -153,3 +153,57 @@ def test_an_fmi_version_the_build_does_not_make_is_refused_with_a_sentence(tmp_p
     text = ball_scenario("e = 0.8").replace('fmu = "BouncingBall"', 'fmu = "BouncingBall"\nfmi = 4')
     with pytest.raises(ScenarioError, match=r"components.ball.fmi = 4: the FMI version of an FMU component, 2 or 3"):
         write_scenario(tmp_path, text)
+
+
+TWO_BALLS = '''
+connections = ["lift.F -> b.F"]
+[scenario]
+title = "two balls"
+paper = "none: the closed form"
+[time]
+stop = {stop}
+step = 0.01
+[components.a]
+fmu = "BouncingBall"
+{fa}parameters = {{ e = 0.8, h0 = 1.0 }}
+[components.b]
+fmu = "BouncingBall"
+{fb}parameters = {{ e = 0.8, h0 = {h0b!r} }}
+[components.lift]
+block = "{blocks}:Lifter"
+parameters = {{ t_lift = {t_lift!r} }}
+'''
+
+
+@pytest.mark.parametrize("versions", [(2, 3), (3, 2), (3, 3)])
+def test_two_plants_in_any_fmi_versions_give_the_fmi2_points(tmp_path, fmus, versions):
+    """Ball a falls from 1 m; ball b starts at rest on the floor and is lifted off at t_lift (an
+    event at a step's start, from new inputs), or falls from a height that strikes 5e-10 s after a
+    (two events closer than the coincidence but of two components: two points). Every mix of FMI
+    versions gives the points, events and rows of the FMI 2 + 2 run (to the ulps of event times)."""
+    from pathlib import Path
+    blocks = Path(__file__).parent / "blocks.py"
+    t1 = math.sqrt(2.0 / G)
+    for h0b, t_lift in ((0.0, 0.2555), (G / 2 * (t1 + 5e-10) ** 2, 10.0)):
+        runs = []
+        for fa, fb in ((2, 2), versions):
+            text = TWO_BALLS.format(stop=0.6, h0b=h0b, t_lift=t_lift, blocks=blocks,
+                                    fa="fmi = 3\n" if fa == 3 else "", fb="fmi = 3\n" if fb == 3 else "")
+            runs.append(write_scenario(tmp_path, text).run())
+        r2, r3 = runs
+        assert [(e.component, e.kind) for e in r3.events] == [(e.component, e.kind) for e in r2.events]
+        assert max(abs(a.t - b.t) for a, b in zip(r2.events, r3.events)) <= 1e-15
+        assert list(r3.side) == list(r2.side)
+        after = r2.side != BEFORE
+        for name in ("a.h", "a.v", "b.h", "b.v"):
+            np.testing.assert_allclose(r3[name][after], r2[name][after], rtol=0, atol=1e-12)
+        assert r3.connection_mismatch() is None
+
+
+def test_an_fmi_key_against_an_fmu_of_the_other_version_is_refused(tmp_path, fmus):
+    from cosim.build import ROOT
+    from cosim.scenario_schema import ScenarioError
+    path = ROOT / "fmus" / "BouncingBall.fmu"
+    text = ball_scenario("e = 0.8").replace('fmu = "BouncingBall"', f'fmu = "{path}"\nfmi = 3')
+    with pytest.raises(ScenarioError, match=r"components.ball.fmi = 3, but .*BouncingBall.fmu is an FMI 2.0 FMU"):
+        write_scenario(tmp_path, text).components()
