@@ -21,6 +21,7 @@ void record_event(FmuState *s, int kind, int j, double t) {
     if (m->step_events == 0 || t != m->t_event) memset(m->last_contacts, 0, sizeof m->last_contacts);
     m->t_event = t;
     m->last_contacts[kind - 1] |= bit;
+    m->loop_contacts |= bit;
     m->step_events++;
     /* events at the step's start happened at a communication point: the master need not find them */
     if (t == m->t_step_start) {
@@ -56,19 +57,20 @@ static int check_loop(FmuState *s, double t, Message *err) {
         if (++m->n_loop > MAX_LOOP) {
             message_set(err, "%d events within %.3g s of t = %.17g s without progress in time (chattering between contact modes)",
                         MAX_LOOP, t - m->t_loop, m->t_loop);
+            /* the contacts of the loop's events, whichever doSteps they fell in (an FMI 3.0 early
+             * return makes each its own) */
             for (int j = 0, first = 1; j < NC; j++)
-                for (int c = 0; c < N_EVENT_KINDS; c++)
-                    if (m->last_contacts[c] >> j & 1u) {
-                        message_append(err, "%s contact '%s'", first ? " at" : ",", CONTACT_NAMES[j]);
-                        first = 0;
-                        break;
-                    }
+                if (m->loop_contacts >> j & 1u) {
+                    message_append(err, "%s contact '%s'", first ? " at" : ",", CONTACT_NAMES[j]);
+                    first = 0;
+                }
             append_inputs(s, t, err);
             return 0;
         }
     } else {
         m->t_loop = t;
         m->n_loop = 0;
+        m->loop_contacts = 0;
     }
     return 1;
 }
