@@ -207,3 +207,34 @@ def test_an_fmi_key_against_an_fmu_of_the_other_version_is_refused(tmp_path, fmu
     text = ball_scenario("e = 0.8").replace('fmu = "BouncingBall"', f'fmu = "{path}"\nfmi = 3')
     with pytest.raises(ScenarioError, match=r"components.ball.fmi = 3, but .*BouncingBall.fmu is an FMI 2.0 FMU"):
         write_scenario(tmp_path, text).components()
+
+
+FOREIGN_BALL = """
+[scenario]
+title = "a compliant ball, located by its gap"
+paper = "none: a closed form"
+[time]
+stop = 0.6
+step = 0.05
+[events]
+indicators = { ball = { h = -1 } }
+[components.ball]
+fmu = "CompliantBall"
+{fmi}parameters = { k = 1e3, c = 2.0 }
+"""
+
+
+def test_a_foreign_fmi3_fmu_with_indicators_is_bracketed_as_an_fmi2_one(tmp_path, fmus):
+    """CompliantBall (its own RK4, none of our event outputs, no early return) in FMI 3.0: its
+    declared indicator is bracketed by rollback as in FMI 2.0, the touchdown located within
+    indicator_tol (1e-10 s) after sqrt(2 h0 / g) in both, and the crossings of the two runs the same
+    to that tolerance."""
+    r2 = write_scenario(tmp_path, FOREIGN_BALL.replace("{fmi}", "")).run()
+    r3 = write_scenario(tmp_path, FOREIGN_BALL.replace("{fmi}", "fmi = 3\n")).run()
+    t1 = math.sqrt(2 / G)
+    c2 = [e.t for e in r2.events if e.kind == EventKind.CROSSING]
+    c3 = [e.t for e in r3.events if e.kind == EventKind.CROSSING]
+    assert len(c2) == len(c3) >= 1
+    assert t1 <= c3[0] <= t1 + 1e-10 and t1 <= c2[0] <= t1 + 1e-10
+    assert max(abs(a - b) for a, b in zip(c2, c3)) <= 1e-10
+    assert r3.rollbacks >= 1 and r3.bracket_steps > 20
