@@ -3,7 +3,7 @@ VENV   ?= .venv
 PYTHON ?= python3
 PY      = $(VENV)/bin/python
 
-.PHONY: all venv fmus demo test bench clean
+.PHONY: all venv fmus demo test bench mutate clean
 
 all: demo
 
@@ -25,6 +25,10 @@ demo: fmus
 test: fmus
 	$(PY) -m pytest -q; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests"; fi; exit $$rc
+
+# the mutation probe (tests/mutation/mutants.toml): not part of `make test`, about a minute per mutant
+mutate: venv
+	$(PY) tests/mutation/probe.py
 
 bench: fmus
 	$(PY) benchmarks/bench_plants.py --no-build

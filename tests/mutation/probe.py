@@ -1,0 +1,105 @@
+"""The mutation probe: does the suite catch the bugs of tests/mutation/mutants.toml?
+
+Each mutant (a file, a text that occurs in it exactly once, its replacement, the tests that should
+catch it) is applied alone to a scratch copy of the tracked tree; the FMUs are rebuilt there
+(`cosim build`, into the copy's fmus/), the mutant's tests run (pytest, stopping at the first
+failure), the copy restored. A mutant is caught when its tests fail; one that breaks the build is
+caught by the build. Prints one line per mutant and the survivors; exit status 1 if any survived,
+2 if the list is bad. Not part of `make test`: `make mutate`, about a minute per mutant.
+
+    .venv/bin/python tests/mutation/probe.py                 # every mutant
+    .venv/bin/python tests/mutation/probe.py --only curvature  # those whose name contains it
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+import tomllib
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+MUTANTS = Path(__file__).with_name("mutants.toml")
+
+
+def load_mutants(path: Path = MUTANTS) -> list[dict]:
+    """The mutants, each checked: its file exists and its text occurs in it exactly once."""
+    try:
+        mutants = tomllib.loads(path.read_text())["mutant"]
+    except (OSError, tomllib.TOMLDecodeError, KeyError) as err:
+        raise SystemExit(f"probe: {path}: not a list of [[mutant]] tables ({err})")
+    for i, m in enumerate(mutants):
+        where = f"{path.name}: mutant[{i}]"
+        missing = [k for k in ("name", "file", "old", "new", "tests") if k not in m]
+        if missing:
+            raise SystemExit(f"probe: {where} lacks {', '.join(missing)}")
+        target = ROOT / m["file"]
+        count = target.read_text().count(m["old"]) if target.is_file() else -1
+        if count != 1:
+            raise SystemExit(f"probe: {where} ({m['name']}): its text occurs {max(count, 0)} times in {m['file']}, "
+                             f"not once" + (" (no such file)" if count < 0 else ""))
+    return mutants
+
+
+def scratch_copy() -> Path:
+    """The tracked files, copied into a temporary folder (the build's output and caches are not)."""
+    files = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True).stdout.split(b"\0")
+    copy = Path(tempfile.mkdtemp(prefix="cosim-mutate-"))
+    for f in filter(None, files):
+        src, dst = ROOT / f.decode(), copy / f.decode()
+        if src.is_file():
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src, dst)
+    return copy
+
+
+def run(mutant: dict, copy: Path) -> tuple[bool, str]:
+    """(caught, what caught it or why not) for one mutant applied to the copy, then undone."""
+    target = copy / mutant["file"]
+    original = target.read_text()
+    target.write_text(original.replace(mutant["old"], mutant["new"]))
+    env = {**os.environ, "PYTHONPATH": str(copy)}
+    try:
+        build = subprocess.run([sys.executable, "-m", "cosim", "build"], cwd=copy, env=env, capture_output=True, text=True)
+        if build.returncode:
+            return True, "the build fails"
+        tests = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", *mutant["tests"]],
+                               cwd=copy, env=env, capture_output=True, text=True)
+        failed = [line.split(" - ")[0] for line in tests.stdout.splitlines() if line.startswith(("FAILED", "ERROR"))]
+        if tests.returncode == 0:
+            return False, f"{len(mutant['tests'])} test files pass"
+        return True, failed[0] if failed else (tests.stdout.strip().splitlines() or ["pytest failed"])[-1]
+    finally:
+        target.write_text(original)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description="apply each mutant of tests/mutation/mutants.toml alone and run its tests")
+    ap.add_argument("--only", default="", help="only the mutants whose name contains this text")
+    args = ap.parse_args(argv)
+    mutants = [m for m in load_mutants() if args.only in m["name"]]
+    if not mutants:
+        print(f"probe: no mutant's name contains {args.only!r}", file=sys.stderr)
+        return 2
+    copy = scratch_copy()
+    survivors = []
+    try:
+        for m in mutants:
+            t0 = time.perf_counter()
+            caught, why = run(m, copy)
+            print(f"{'caught  ' if caught else 'SURVIVED'} [{time.perf_counter() - t0:4.0f} s] {m['name']}: {why}", flush=True)
+            if not caught:
+                survivors.append(m["name"])
+    finally:
+        shutil.rmtree(copy, ignore_errors=True)
+    print(f"{len(mutants) - len(survivors)} of {len(mutants)} mutants caught" +
+          (f"; survivors: {'; '.join(survivors)}" if survivors else ""))
+    return 1 if survivors else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
