@@ -48,11 +48,22 @@ def write_scenario(tmp_path, text, **kw):
     return Scenario(path, **kw)
 
 
-def ball_scenario(parameters: str, stop: float = 2.0, step: float = 0.01) -> str:
+def ball_scenario(parameters: str, stop: float = 2.0, step: float = 0.01, fmi: int | None = None,
+                  fmu: str = "BouncingBall") -> str:
     """A scenario of the BouncingBall alone (`parameters`: its TOML inline table's contents), whose
-    checks are its closed form."""
+    checks are its closed form; `fmi` writes the component's FMI version key, `fmu` names another FMU."""
+    version = "" if fmi is None else f"fmi = {fmi}\n"
     return (f'[scenario]\ntitle = "a bouncing ball"\npaper = "none: the closed form"\n[time]\nstop = {stop!r}\n'
-            f'step = {step!r}\n[components.ball]\nfmu = "BouncingBall"\nparameters = {{ {parameters} }}\n')
+            f'step = {step!r}\n[components.ball]\nfmu = "{fmu}"\n{version}parameters = {{ {parameters} }}\n')
+
+
+def foreign_ball_scenario(fmi: int | None = None) -> str:
+    """CompliantBall (its own RK4, none of our event outputs) located by bracketing its gap h: a
+    contact of about 0.1 s, longer than a step (a foreign FMU shows only its communication points)."""
+    version = "" if fmi is None else f"fmi = {fmi}\n"
+    return ('[scenario]\ntitle = "a compliant ball, located by its gap"\npaper = "none: a closed form"\n'
+            '[time]\nstop = 0.6\nstep = 0.05\n[events]\nindicators = { ball = { h = -1 } }\n'
+            f'[components.ball]\nfmu = "CompliantBall"\n{version}parameters = {{ k = 1e3, c = 2.0 }}\n')
 
 
 def blocks_scenario(connections: str, components: str) -> str:

@@ -17,7 +17,7 @@ from cosim.contract import EventKind
 from cosim.master import AFTER, BEFORE
 from cosim.scenario import Scenario
 
-from conftest import ball_scenario, write_scenario
+from conftest import ball_scenario, foreign_ball_scenario, write_scenario
 
 SCENARIOS = ["billiard_pentagon", "juggler1d_deadbeat", "arm_cyclic_pdplus"]
 
@@ -107,10 +107,7 @@ def test_the_ball_through_the_fmi3_master_against_the_closed_form(tmp_path, fmus
     """BouncingBall (e = 0.8, h0 = 1) as FMI 3.0 through the master: every impact a point of its own
     at t_k = t_1 (1 + 2 e (1 - e^(k-1)) / (1 - e)), the row before with v = -e^(k-1) sqrt(2 g h0),
     the row after with +e^k sqrt(2 g h0); no rollback; the same times as the FMI 2.0 run."""
-    text = ball_scenario("e = 0.8, h0 = 1.0", stop=3.0, step=0.01)
-    fmi3 = write_scenario(tmp_path, text.replace('fmu = "BouncingBall"', 'fmu = "BouncingBall"\nfmi = 3'))
-    r3 = fmi3.run()
-    r2 = write_scenario(tmp_path, text).run()
+    r2, r3 = (write_scenario(tmp_path, ball_scenario("e = 0.8, h0 = 1.0", stop=3.0, step=0.01, fmi=v)).run() for v in (2, 3))
     e, t1, v1 = 0.8, math.sqrt(2.0 / G), math.sqrt(2.0 * G)
     times = r3.event_times("ball")
     k = np.arange(1, len(times) + 1)
@@ -132,9 +129,8 @@ def test_events_the_policy_steps_over_reach_the_point_after_them(tmp_path, fmus)
     the master steps on without making it a point (as the FMI 2.0 run steps through it): every
     impact is logged at its closed-form time (the FMI 2.0 run, stepping through several, logs the
     first and last of each step, at the same times), and the grid points hold the same values."""
-    text = ball_scenario("e = 0.5, h0 = 1.0", stop=3.0, step=0.25) + "[events]\nmin_interval = 1.0\n"
-    r3 = write_scenario(tmp_path, text.replace('fmu = "BouncingBall"', 'fmu = "BouncingBall"\nfmi = 3')).run()
-    r2 = write_scenario(tmp_path, text).run()
+    r2, r3 = (write_scenario(tmp_path, ball_scenario("e = 0.5, h0 = 1.0", stop=3.0, step=0.25, fmi=v)
+                             + "[events]\nmin_interval = 1.0\n").run() for v in (2, 3))
     impacts2, impacts3 = r2.event_times("ball"), r3.event_times("ball")
     e, t1 = 0.5, math.sqrt(2.0 / G)
     k = np.arange(1, len(impacts3) + 1)
@@ -150,7 +146,7 @@ def test_events_the_policy_steps_over_reach_the_point_after_them(tmp_path, fmus)
 
 def test_an_fmi_version_the_build_does_not_make_is_refused_with_a_sentence(tmp_path, fmus):
     from cosim.scenario_schema import ScenarioError
-    text = ball_scenario("e = 0.8").replace('fmu = "BouncingBall"', 'fmu = "BouncingBall"\nfmi = 4')
+    text = ball_scenario("e = 0.8", fmi=4)
     with pytest.raises(ScenarioError, match=r"components.ball.fmi = 4: the FMI version of an FMU component, 2 or 3"):
         write_scenario(tmp_path, text)
 
@@ -204,24 +200,11 @@ def test_an_fmi_key_against_an_fmu_of_the_other_version_is_refused(tmp_path, fmu
     from cosim.build import ROOT
     from cosim.scenario_schema import ScenarioError
     path = ROOT / "fmus" / "BouncingBall.fmu"
-    text = ball_scenario("e = 0.8").replace('fmu = "BouncingBall"', f'fmu = "{path}"\nfmi = 3')
+    text = ball_scenario("e = 0.8", fmi=3, fmu=str(path))
     with pytest.raises(ScenarioError, match=r"components.ball.fmi = 3, but .*BouncingBall.fmu is an FMI 2.0 FMU"):
         write_scenario(tmp_path, text).components()
 
 
-FOREIGN_BALL = """
-[scenario]
-title = "a compliant ball, located by its gap"
-paper = "none: a closed form"
-[time]
-stop = 0.6
-step = 0.05
-[events]
-indicators = { ball = { h = -1 } }
-[components.ball]
-fmu = "CompliantBall"
-{fmi}parameters = { k = 1e3, c = 2.0 }
-"""
 
 
 def test_a_foreign_fmi3_fmu_with_indicators_is_bracketed_as_an_fmi2_one(tmp_path, fmus):
@@ -229,8 +212,8 @@ def test_a_foreign_fmi3_fmu_with_indicators_is_bracketed_as_an_fmi2_one(tmp_path
     declared indicator is bracketed by rollback as in FMI 2.0, the touchdown located within
     indicator_tol (1e-10 s) after sqrt(2 h0 / g) in both, and the crossings of the two runs the same
     to that tolerance."""
-    r2 = write_scenario(tmp_path, FOREIGN_BALL.replace("{fmi}", "")).run()
-    r3 = write_scenario(tmp_path, FOREIGN_BALL.replace("{fmi}", "fmi = 3\n")).run()
+    r2 = write_scenario(tmp_path, foreign_ball_scenario()).run()
+    r3 = write_scenario(tmp_path, foreign_ball_scenario(fmi=3)).run()
     t1 = math.sqrt(2 / G)
     c2 = [e.t for e in r2.events if e.kind == EventKind.CROSSING]
     c3 = [e.t for e in r3.events if e.kind == EventKind.CROSSING]

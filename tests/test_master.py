@@ -7,7 +7,7 @@ import pytest
 
 from cosim.build import ROOT
 from cosim.scenario import Scenario, ScenarioError
-from conftest import ball_scenario, blocks_scenario, cli, write_scenario
+from conftest import ball_scenario, blocks_scenario, cli, foreign_ball_scenario, write_scenario
 
 G = 9.81
 
@@ -61,19 +61,6 @@ def test_time_events_of_a_block_are_communication_points(tmp_path, fmus):
     assert [(t, k) for t, c, k, _ in r.events] == [(0.123, "time"), (0.456, "time"), (0.789, "time")]
 
 
-FOREIGN = """
-[scenario]
-title = "a compliant ball, located by its gap"
-paper = "none: a closed form"
-[time]
-stop = 0.6
-step = 0.05
-[events]
-indicators = { ball = { h = -1 } }
-[components.ball]
-fmu = "CompliantBall"
-parameters = { k = 1e3, c = 2.0 }     # a contact of about 0.1 s, longer than a step
-"""
 
 
 @pytest.mark.parametrize("tol", [1e-6, 1e-10])
@@ -82,7 +69,7 @@ def test_foreign_fmu_event_located_by_bracketing(tmp_path, fmus, tol):
     integrated exactly by its RK4). Bracketing the declared indicator puts a communication point
     within the tolerance after it. (A foreign FMU shows only its communication points: a sign
     change that reverts within one step is not seen, hence a contact longer than a step here.)"""
-    sc = scenario(tmp_path, FOREIGN)
+    sc = scenario(tmp_path, foreign_ball_scenario())
     master = sc.master()
     master.components["ball"].indicator_tol = tol
     r = master.run(sc.start, sc.stop)
