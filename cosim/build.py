@@ -35,7 +35,7 @@ from xml.sax.saxutils import quoteattr
 import fmpy
 
 from . import contract
-from .spec import LAW_PARAMETERS, PREFIX, Spec, load_spec
+from .spec import FMI3_TYPES, LAW_PARAMETERS, PREFIX, Spec, load_spec
 
 ROOT = Path(__file__).resolve().parent.parent
 FMU_DIR = ROOT / "fmus"
@@ -394,8 +394,6 @@ def generate_model_description(spec: Spec, guid: str, source_files: list[str]) -
     return "\n".join(out)
 
 
-# FMI 3.0 names the types by their size; the spec's Integer is a C int, an fmi3Int32
-FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
 TIME_VARIABLE = "time"      # FMI 3.0's independent variable (value reference VR_TIME of model_spec.h)
 
 
@@ -407,7 +405,7 @@ def generate_model_description_fmi3(spec: Spec, guid: str) -> str:
     if any(x.name == TIME_VARIABLE for x in spec.variables):
         raise BuildError(f"{spec.path}: a variable is named '{TIME_VARIABLE}', the name of FMI 3.0's independent "
                          "variable: choose another name")
-    plant = spec.kind == "plant"
+    plant, rated = spec.kind == "plant", input_rates(spec)
     out = ['<?xml version="1.0" encoding="UTF-8"?>',
            '<fmiModelDescription fmiVersion="3.0"' + _attr("modelName", spec.model_name)
            + _attr("instantiationToken", guid) + _attr("description", spec.description)
@@ -417,14 +415,14 @@ def generate_model_description_fmi3(spec: Spec, guid: str) -> str:
            + f' hasEventMode="true" mightReturnEarlyFromDoStep="{"true" if plant else "false"}"'
            + ' providesIntermediateUpdate="false" canReturnEarlyAfterIntermediateUpdate="false"'
            + f' maxOutputDerivativeOrder="{1 if plant else 0}" providesEvaluateDiscreteStates="false"/>',
-           *_units_and_experiment(spec, _units(spec, "s", *(per_second(x.unit) for x in input_rates(spec) if x.unit))),
+           *_units_and_experiment(spec, _units(spec, "s", *(per_second(x.unit) for x in rated if x.unit))),
            '  <ModelVariables>',
            f'    <Float64{_attr("name", TIME_VARIABLE)}{_attr("valueReference", len(spec.variables))}'
            ' description="simulation time" causality="independent" variability="continuous" unit="s"/>']
     for x in spec.variables:
         head, values = _variable_attributes(x)
         out.append(f'    <{FMI3_TYPES[x.type]}{head}{values}/>')
-    for i, x in enumerate(input_rates(spec)):      # after time: VR_INPUT_RATES + i
+    for i, x in enumerate(rated):      # after time: VR_INPUT_RATES + i
         out.append(f'    <Float64{_attr("name", input_rate_name(x.name))}{_attr("valueReference", len(spec.variables) + 1 + i)}'
                    f'{_attr("description", INPUT_RATE_DESCRIPTION.format(u=x.name))} causality="input" variability="continuous"'
                    f'{_attr("unit", per_second(x.unit) if x.unit else None)} start="0.0"/>')

@@ -34,7 +34,7 @@ from .block import Block
 from .build import input_rate_name
 from .contract import Event, EventKind
 from .errors import ConfigError, SimulationError
-from .fmu import FMU, MAX_EVENT_ITERATIONS, FMUError
+from .fmu import FMU, MAX_EVENT_ITERATIONS, FMUError, event_iteration_diverges
 
 TYPE_ORDER = ("Real", "Integer", "Boolean")
 
@@ -222,11 +222,15 @@ class FMUComponent(Component):
     def feedthrough(self, output: str) -> set[str]:
         return self._feedthrough.get(output, set(self.inputs))
 
+    def _said(self) -> str:
+        """What the FMU logged since the previous failure."""
+        said = self.fmu._said(self._messages_seen)
+        self._messages_seen = len(self.fmu.messages)
+        return said
+
     def _failed(self, fn: str, error: type = FMUError) -> Exception:
         """The error of a failed call, with what the FMU logged since the previous failure."""
-        said = "; ".join(self.fmu.messages[self._messages_seen:]) or "(the FMU logged nothing)"
-        self._messages_seen = len(self.fmu.messages)
-        return error(f"{self.fmu.name}: {fn} failed: {said}")
+        return error(f"{self.fmu.name}: {fn} failed: {self._said()}")
 
     def writer(self, names: list[str], with_derivatives: bool):
         comp, n = self._c, len(names)
@@ -567,9 +571,7 @@ class FMI3Component(FMUComponent):
 
     # -- stepping
     def _terminated(self, fn: str, t: float) -> SimulationError:
-        said = "; ".join(self.fmu.messages[self._messages_seen:]) or "(the FMU logged nothing)"
-        self._messages_seen = len(self.fmu.messages)
-        return SimulationError(f"{self.fmu.name}: {fn} asked to terminate the simulation at t = {t!r} s: {said}")
+        return SimulationError(f"{self.fmu.name}: {fn} asked to terminate the simulation at t = {t!r} s: {self._said()}")
 
     def _event_iteration(self) -> None:
         """fmi3UpdateDiscreteStates until the FMU needs no further update."""
@@ -581,9 +583,7 @@ class FMI3Component(FMUComponent):
             if not self._needs_update.value:
                 self._snap = None
                 return
-        raise SimulationError(f"{self.fmu.name}: fmi3UpdateDiscreteStates at t = {self.fmu.time!r} s still needs "
-                              f"another update after {MAX_EVENT_ITERATIONS} calls (an event iteration that does not "
-                              f"converge)")
+        raise SimulationError(event_iteration_diverges(self.fmu.name, self.fmu.time))
 
     def _leave_event_mode(self) -> None:
         if self._inputs_in_event_mode:

@@ -22,6 +22,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy.fmi3 import FMU3Slave
 from fmpy.fmi1 import calloc, free
+from .spec import FMI3_TYPES
 
 
 class FMUError(RuntimeError):
@@ -29,9 +30,15 @@ class FMUError(RuntimeError):
 
 
 # the FMI 3.0 types cosim reads and sets, by the FMI 2.0 name they go by
-FMI3_TYPE_NAMES = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean"}
+FMI3_TYPE_NAMES = {fmi3: ours for ours, fmi3 in FMI3_TYPES.items()}
 # fmi3UpdateDiscreteStates calls at one event instant before an FMU is taken to iterate forever
 MAX_EVENT_ITERATIONS = 100
+
+
+def event_iteration_diverges(name: str, t: float) -> str:
+    """The sentence of an event iteration that does not converge (FMU here, FMI3Component in the loop)."""
+    return (f"{name}: fmi3UpdateDiscreteStates at t = {t!r} s still needs another update after "
+            f"{MAX_EVENT_ITERATIONS} calls (an event iteration that does not converge)")
 
 
 class StepResult(NamedTuple):
@@ -82,11 +89,12 @@ class FMU:
                 self.slave.instantiate(eventModeUsed=self.event_mode_used, earlyReturnAllowed=self.early_return_allowed,
                                        logMessage=self._log3)
             except Exception:       # fmpy raises a bare Exception when fmi3InstantiateCoSimulation returns NULL
-                said = "; ".join(self.messages) or "(the FMU logged nothing)"
-                raise FMUError(f"{self.name}: fmi3InstantiateCoSimulation failed: {said}") from None
+                raise FMUError(f"{self.name}: fmi3InstantiateCoSimulation failed: {self._said()}") from None
             s = self.slave
             self._getters = {"Real": s.getFloat64, "Integer": s.getInt32, "Boolean": s.getBoolean}
             self._setters = {"Real": s.setFloat64, "Integer": s.setInt32, "Boolean": s.setBoolean}
+            self._states = (s.getFMUState, s.setFMUState, s.freeFMUState, s.serializeFMUState, s.deserializeFMUState)
+            self._output_derivatives = s.getOutputDerivatives
         else:
             self.event_mode_used = self.early_return_allowed = False
             self._callbacks = fmi2CallbackFunctions()
@@ -99,6 +107,8 @@ class FMU:
             s = self.slave
             self._getters = {"Real": s.getReal, "Integer": s.getInteger, "Boolean": s.getBoolean}
             self._setters = {"Real": s.setReal, "Integer": s.setInteger, "Boolean": s.setBoolean}
+            self._states = (s.getFMUstate, s.setFMUstate, s.freeFMUstate, s.serializeFMUstate, s.deSerializeFMUstate)
+            self._output_derivatives = s.getRealOutputDerivatives
         self.time = 0.0
         self.initialized = False
         self._fresh = True   # instantiated and never touched: no reset needed
@@ -111,13 +121,16 @@ class FMU:
     def _log3(self, env, status, category, message):
         self._log(env, None, status, category, message)
 
+    def _said(self, since: int = 0) -> str:
+        """What the FMU logged since message `since`, for an error."""
+        return "; ".join(self.messages[since:]) or "(the FMU logged nothing)"
+
     def _call(self, fn, *args, **kwargs):
         n = len(self.messages)
         try:
             return fn(*args, **kwargs)
         except FMICallException as err:
-            said = "; ".join(self.messages[n:]) or "(the FMU logged nothing)"
-            raise FMUError(f"{self.name}: {err.function} failed: {said}") from None
+            raise FMUError(f"{self.name}: {err.function} failed: {self._said(n)}") from None
 
     def variable(self, name: str):
         try:
@@ -164,8 +177,7 @@ class FMU:
         self._call(self.slave.setRealInputDerivatives, [self.variable(name).valueReference], [order], [float(value)])
 
     def output_derivative(self, name: str, order: int = 1) -> float:
-        get = self.slave.getOutputDerivatives if self.fmi3 else self.slave.getRealOutputDerivatives
-        return self._call(get, [self.variable(name).valueReference], [order])[0]
+        return self._call(self._output_derivatives, [self.variable(name).valueReference], [order])[0]
 
     # ------------------------------------------------------------ life cycle
 
@@ -187,9 +199,8 @@ class FMU:
             if self.event_mode_used:      # in event mode at the start: its event iteration, then step mode
                 n = len(self.messages)
                 if self.update_discrete_states():
-                    said = "; ".join(self.messages[n:]) or "(the FMU logged nothing)"
                     raise FMUError(f"{self.name}: fmi3UpdateDiscreteStates asked to terminate the simulation at its "
-                                   f"start t = {start_time!r} s: {said}")
+                                   f"start t = {start_time!r} s: {self._said(n)}")
                 self.enter_step_mode()
         else:
             self._call(self.slave.setupExperiment, tolerance=tolerance, startTime=start_time, stopTime=stop_time)
@@ -227,29 +238,27 @@ class FMU:
                 return True
             if not need_update:
                 return False
-        raise FMUError(f"{self.name}: fmi3UpdateDiscreteStates at t = {self.time!r} s still needs another update "
-                       f"after {MAX_EVENT_ITERATIONS} calls (an event iteration that does not converge)")
+        raise FMUError(event_iteration_diverges(self.name, self.time))
 
     def enter_step_mode(self) -> None:
         """fmi3EnterStepMode (from event mode)."""
         self._call(self.slave.enterStepMode)
 
     def get_state(self):
-        get = self.slave.getFMUState if self.fmi3 else self.slave.getFMUstate
-        return self._call(get), self.time
+        return self._call(self._states[0]), self.time
 
     def set_state(self, state) -> None:
-        self._call(self.slave.setFMUState if self.fmi3 else self.slave.setFMUstate, state[0])
+        self._call(self._states[1], state[0])
         self.time = state[1]
 
     def free_state(self, state) -> None:
-        self._call(self.slave.freeFMUState if self.fmi3 else self.slave.freeFMUstate, state[0])
+        self._call(self._states[2], state[0])
 
     def serialize(self, state) -> bytes:
-        return bytes(self._call(self.slave.serializeFMUState if self.fmi3 else self.slave.serializeFMUstate, state[0]))
+        return bytes(self._call(self._states[3], state[0]))
 
     def deserialize(self, data: bytes, time: float):
-        return self._call(self.slave.deserializeFMUState if self.fmi3 else self.slave.deSerializeFMUstate, data), time
+        return self._call(self._states[4], data), time
 
     def close(self) -> None:
         if self.slave is not None:

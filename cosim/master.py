@@ -200,8 +200,8 @@ class Master:
         self._blocks = [c for c in components.values() if c.held_outputs]     # they see every event point
         self._quiet = [QUIET] * len(components)         # the reports of a step without events
         self._timed = [c for c in components.values() if c.announces_time_events] if time_events else []
-        self._early: list[Component] = []          # the components that return early, set by run()
-        self._early_saved: dict = {}
+        self._early: list[tuple[int, Component]] = []   # the components that return early, by position (run())
+        self._saved: list = []                            # the states saved before the step being taken
 
     # ------------------------------------------------------------ checks
     def _component(self, name: str, key: str) -> Component:
@@ -383,23 +383,23 @@ class Master:
         comps = self.components.values()
         if not self._early:
             return t_end, [c.step(t, t_end - t) for c in comps]
-        planned, reports = t_end, {}
-        for i, c in enumerate(self._early):
+        planned, reports = t_end, [QUIET] * len(self.components)
+        for k, (i, c) in enumerate(self._early):
             if t_end == t:           # one stopped at t itself: the others stay there
                 break
-            reports[c.name] = self._step_early(c, t, t_end, planned)
+            reports[i] = self._step_early(c, t, t_end, planned)
             if c.reached < t_end:
                 t_end = c.reached
-                for d in self._early[:i]:
+                for j, d in self._early[:k]:
                     if d.reached > t_end:
-                        d.set_state(self._early_saved[d.name])
+                        d.set_state(self._saved[j])
                         self.rollbacks += 1
-                        reports[d.name] = self._step_early(d, t, t_end, planned) if t_end > t else QUIET
+                        reports[j] = self._step_early(d, t, t_end, planned) if t_end > t else QUIET
         if t_end > t:
-            for c in comps:
+            for i, c in enumerate(comps):
                 if not c.returns_early:
-                    reports[c.name] = c.step(t, t_end - t)
-        return t_end, [reports.get(c.name, QUIET) for c in comps]
+                    reports[i] = c.step(t, t_end - t)
+        return t_end, reports
 
     def _step_early(self, c: Component, t: float, t_end: float, planned: float) -> StepReport:
         """An early-returning component from t towards t_end: on past the events the policy steps
@@ -474,7 +474,7 @@ class Master:
             c.coincidence_tol = self.coincidence_tol
         # the early-returning ones need no saved state to find their events, unless two of them
         # stop at different events in one step
-        self._early = [c for c in comps if c.returns_early]
+        self._early = [(i, c) for i, c in enumerate(comps) if c.returns_early]   # (position, component)
         saving = len(self._early) > 1 or any(c.locating and c.state_events and not c.returns_early for c in comps)
         locating = any(c.locating for c in comps)
         self.events, self._times, self._rows, self._marks = [], [], [], []
@@ -500,8 +500,7 @@ class Master:
                     continue
                 t_next, timed = self._plan(t, t_grid, eps) if self._timed else (t_grid, [])    # plan
                 if saving:
-                    saved = self._save(saved)
-                    self._early_saved = {c.name: s for c, s in zip(comps, saved)}
+                    saved = self._saved = self._save(saved)
                 t_reached, reports = self._step(t, t_next)                                     # step
                 t_planned = t_next
                 if t_reached < t_next:       # an early return at an event: the point moves to it

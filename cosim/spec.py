@@ -149,6 +149,8 @@ def _check_keys(table: dict, allowed: set[str], where: str, path: Path):
 NUMBER = (int, float)
 VAR_KEYS = {"name", "start", "unit", "min", "max", "positive", "description", "variability", "feedthrough", "type"}
 TYPES = ("Real", "Integer", "Boolean")
+# FMI 3.0 names the types by their size; the spec's Integer is a C int, an fmi3Int32
+FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
 # the keys each type of parameter takes besides name, start, description and variability
 TYPE_KEYS = {"Real": {"unit", "min", "max", "positive"}, "Integer": {"min", "max"}, "Boolean": set()}
 TYPE_START = {"Real": "a finite number", "Integer": "a 32-bit integer (e.g. 3, not 3.0)", "Boolean": "true or false"}

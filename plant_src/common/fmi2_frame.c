@@ -89,7 +89,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
 }
 
 fmi2Status fmi2Terminate(fmi2Component c) {
-    ENTER("fmi2Terminate", S_STEP | S_STEP_FAILED)
+    ENTER("fmi2Terminate", STATES_TERMINABLE)
     in->state = S_TERMINATED;
     return fmi2OK;
 }
@@ -187,7 +187,7 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
 /* ---------------------------------------------------------------- Co-Simulation */
 
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[], const fmi2Real value[]) {
-    ENTER("fmi2SetRealInputDerivatives", S_INSTANTIATED | S_INIT | S_STEP)
+    ENTER("fmi2SetRealInputDerivatives", STATES_WRITE)
     const char *fn = "fmi2SetRealInputDerivatives";
     if (nvr > 0 && (!vr || !order || !value)) return (fmi2Status)frame_fail(in, fn, "vr, order and value must not be NULL");
     return (fmi2Status)frame_set_input_derivatives(in, fn, vr, nvr, order, value);

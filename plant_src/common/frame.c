@@ -163,21 +163,12 @@ static int input_slot(int idx) {
 
 /* ---------------------------------------------------------------- variables */
 
-#ifdef VR_TIME
 /* FMI 3.0's independent variable, listed after the spec's variables: read only, s.time */
 static const VarInfo TIME_VARIABLE = {"time", T_REAL, -1, C_LOCAL, V_CONTINUOUS, 0, 0.0, 0.0};
 #define IS_TIME(v) ((v) == &TIME_VARIABLE)
-/* FMI 3.0's rates der(u) of the inputs, after time: index i is input i's slot in du */
+/* FMI 3.0's rates der(u) of the inputs, after time: entry i is input i's slot in du, its index i */
 static const VarInfo INPUT_RATES[ALLOC(N_INPUT_RATES)] = INPUT_RATE_VARS;
-static int is_rate(const VarInfo *v) {
-    for (int i = 0; i < N_INPUT_RATES; i++) if (v == &INPUT_RATES[i]) return 1;
-    return 0;
-}
-#define IS_RATE(v) is_rate(v)
-#else
-#define IS_TIME(v) 0
-#define IS_RATE(v) 0
-#endif
+#define IS_RATE(v) ((v)->index >= 0 && (v)->index < N_INPUT_RATES && (v) == &INPUT_RATES[(v)->index])
 
 static int n_references(const Instance *in) { return NVARS + (in->version->time_and_input_rates ? 1 + N_INPUT_RATES : 0); }
 
@@ -187,11 +178,7 @@ static const VarInfo *lookup(Instance *in, const char *fn, unsigned vr, int type
         frame_fail(in, fn, "value reference %u does not exist (valid: 0 to %d)", vr, n_references(in) - 1);
         return NULL;
     }
-#ifdef VR_TIME
     const VarInfo *v = vr < NVARS ? &MODEL_VARS[vr] : vr == VR_TIME ? &TIME_VARIABLE : &INPUT_RATES[vr - VR_INPUT_RATES];
-#else
-    const VarInfo *v = &MODEL_VARS[vr];
-#endif
     if (v->type != type) {
         frame_fail(in, fn, "variable '%s' (value reference %u) is %s, not %s", v->name, vr, type_names[v->type], type_names[type]);
         return NULL;

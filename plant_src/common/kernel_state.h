@@ -93,8 +93,5 @@ typedef struct {
 #define MODEL_STATE_TYPE MechState
 #define MODEL_WORK_TYPE KernelWork
 #define MODEL_HAS_COUNTERS 1
-#ifndef MODEL_HAS_EVENTS
-#define MODEL_HAS_EVENTS 1   /* model_event_pending and model_handle_event (model.h) */
-#endif
 
 #endif

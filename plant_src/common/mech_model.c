@@ -108,20 +108,24 @@ static int start_is(const Start *p, const MechState *m, double t, const double *
     return p->valid && p->t == t && !memcmp(p->y, y, sizeof p->y) && same_mode(m, p->closed, p->v_onset);
 }
 
+/* The events at instant t settled, after the guard against a loop of them. */
+static int settle_event(Kernel *k, double t, int located, Message *err) {
+    return check_loop(k->s, t, err) && settle(k, t, located, err);
+}
+
 /* The state has arrived at the event instant t (located on the open contact `located`, -1 if
  * none): its events are settled there; or, returning before an event (STEP_RETURN_BEFORE), where
  * settling finds one, the state stays as it arrived and the event is due. */
 static int at_event(Kernel *k, double t, int located, int event_return, Message *err) {
-    FmuState *s = k->s;
-    MechState *m = &s->model;
-    if (event_return != STEP_RETURN_BEFORE) return check_loop(s, t, err) && settle(k, t, located, err);
+    MechState *m = &k->s->model;
+    if (event_return != STEP_RETURN_BEFORE) return settle_event(k, t, located, err);
     /* settled to learn whether anything happens here (a located root may change nothing), then
-     * undone: model_handle_event settles it again, the same way */
-    FmuState arrived = *s;
+     * undone (settling writes the kernel's state alone): model_handle_event settles it again */
+    MechState arrived = *m;
     int before = m->step_events;
-    if (!(check_loop(s, t, err) && settle(k, t, located, err))) return 0;
+    if (!settle_event(k, t, located, err)) return 0;
     if (m->step_events == before) return 1;
-    *s = arrived;
+    *m = arrived;
     m->event_due = 1;
     m->t_due = t;
     m->due_gap = located;
@@ -135,7 +139,7 @@ int model_handle_event(FmuState *s, ModelWork *w, Message *err) {
     MechState *m = &s->model;
     if (!m->event_due) return 1;
     m->event_due = 0;
-    return check_loop(s, m->t_due, err) && settle(&k, m->t_due, m->due_gap, err);
+    return settle_event(&k, m->t_due, m->due_gap, err);
 }
 
 /* Goes on along the pending step, from t towards t_end: to an event located on it, to its end, or
