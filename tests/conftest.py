@@ -1,4 +1,5 @@
 """Shared fixtures: every FMU is built once per session (the build skips what is up to date)."""
+import math
 import subprocess
 import sys
 import textwrap
@@ -55,6 +56,13 @@ def ball_scenario(parameters: str, stop: float = 2.0, step: float = 0.01, fmi: i
     version = "" if fmi is None else f"fmi = {fmi}\n"
     return (f'[scenario]\ntitle = "a bouncing ball"\npaper = "none: the closed form"\n[time]\nstop = {stop!r}\n'
             f'step = {step!r}\n[components.ball]\nfmu = "{fmu}"\n{version}parameters = {{ {parameters} }}\n')
+
+
+def ball_impact_time(k, e: float, h0: float, g: float = 9.81):
+    """The closed form of the bouncing ball's k-th impact (k = 1, 2, ...; an array too): t_1 =
+    sqrt(2 h0 / g), flight k after it lasting 2 e^k sqrt(2 h0 / g), so
+    t_k = t_1 (1 + 2 e (1 - e^(k-1)) / (1 - e))."""
+    return math.sqrt(2.0 * h0 / g) * (1.0 + 2.0 * e * (1.0 - e ** (k - 1)) / (1.0 - e))
 
 
 def foreign_ball_scenario(fmi: int | None = None) -> str:

@@ -30,6 +30,8 @@ from fmpy.fmi3 import FMU3Slave
 
 from cosim.build import ROOT, build_model, fmu_path
 
+from conftest import ball_impact_time
+
 # g as in plant_src/bouncing_ball/model.toml; every value is passed explicitly, so that the closed
 # forms below hold whatever the defaults
 M, G, E, H0, ZENO_GAP = 1.0, 9.81, 0.8, 1.0, 1e-10
@@ -50,7 +52,7 @@ FLIGHT_TOL = 5e-14        # h(t), v(t) of a flight from an event against its clo
 T_INF_TOL = 1e-12         # the contact closed against t_inf: measured 2.8e-14 s
 
 def impact_time(k: int) -> float:
-    return T1 * (1.0 + 2.0 * E * (1.0 - E ** (k - 1)) / (1.0 - E))
+    return ball_impact_time(k, E, H0, G)
 
 
 @pytest.fixture(scope="module")

@@ -29,6 +29,8 @@ from cosim.contract import EventKind
 from cosim.fmu import FMU
 from cosim.master import Connection, Master
 
+from conftest import ball_impact_time
+
 HOST_SRC = Path(__file__).parent / "c_host" / "fmi3_host.c"
 M, G, E, H0, ZENO_GAP = 1.0, 9.81, 0.8, 1.0, 1e-10     # g as in plant_src/bouncing_ball/model.toml
 START = {"m": M, "g": G, "e": E, "h0": H0, "v0": 0.0, "zeno_gap": ZENO_GAP}
@@ -48,7 +50,7 @@ LIFT_TOL = 2e-14          # h, v after the lift-off against the parabola: measur
 FMI2_TOL = 1e-12          # event times against the FMI 2.0 FMU's: measured 0
 
 def impact_time(k: int) -> float:
-    return T1 * (1.0 + 2.0 * E * (1.0 - E ** (k - 1)) / (1.0 - E))
+    return ball_impact_time(k, E, H0, G)
 
 
 @pytest.fixture(scope="module")

@@ -17,7 +17,7 @@ from cosim.contract import EventKind
 from cosim.master import AFTER, BEFORE
 from cosim.scenario import Scenario
 
-from conftest import ball_scenario, foreign_ball_scenario, write_scenario
+from conftest import ball_impact_time, ball_scenario, foreign_ball_scenario, write_scenario
 
 SCENARIOS = ["billiard_pentagon", "juggler1d_deadbeat", "arm_cyclic_pdplus"]
 
@@ -108,11 +108,11 @@ def test_the_ball_through_the_fmi3_master_against_the_closed_form(tmp_path, fmus
     at t_k = t_1 (1 + 2 e (1 - e^(k-1)) / (1 - e)), the row before with v = -e^(k-1) sqrt(2 g h0),
     the row after with +e^k sqrt(2 g h0); no rollback; the same times as the FMI 2.0 run."""
     r2, r3 = (write_scenario(tmp_path, ball_scenario("e = 0.8, h0 = 1.0", stop=3.0, step=0.01, fmi=v)).run() for v in (2, 3))
-    e, t1, v1 = 0.8, math.sqrt(2.0 / G), math.sqrt(2.0 * G)
+    e, v1 = 0.8, math.sqrt(2.0 * G)
     times = r3.event_times("ball")
     k = np.arange(1, len(times) + 1)
     assert len(times) == 6
-    np.testing.assert_allclose(times, t1 * (1 + 2 * e * (1 - e ** (k - 1)) / (1 - e)), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(times, ball_impact_time(k, e, 1.0, G), rtol=0, atol=1e-12)
     np.testing.assert_array_equal(times, r2.event_times("ball"))
     assert r3.rollbacks == 0 and r2.rollbacks == 6
     for j, t in enumerate(times):
@@ -132,9 +132,9 @@ def test_events_the_policy_steps_over_reach_the_point_after_them(tmp_path, fmus)
     r2, r3 = (write_scenario(tmp_path, ball_scenario("e = 0.5, h0 = 1.0", stop=3.0, step=0.25, fmi=v)
                              + "[events]\nmin_interval = 1.0\n").run() for v in (2, 3))
     impacts2, impacts3 = r2.event_times("ball"), r3.event_times("ball")
-    e, t1 = 0.5, math.sqrt(2.0 / G)
+    e = 0.5
     k = np.arange(1, len(impacts3) + 1)
-    np.testing.assert_allclose(impacts3, t1 * (1 + 2 * e * (1 - e ** (k - 1)) / (1 - e)), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(impacts3, ball_impact_time(k, e, 1.0, G), rtol=0, atol=1e-12)
     assert len(impacts3) == r3["ball.impacts"][-1] > 10
     assert set(impacts2) <= set(impacts3) and len(impacts2) >= 4
     # the located ones are points; the others only logged
