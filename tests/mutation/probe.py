@@ -9,6 +9,7 @@ caught by the build. Prints one line per mutant and the survivors; exit status 1
 
     .venv/bin/python tests/mutation/probe.py                 # every mutant
     .venv/bin/python tests/mutation/probe.py --only curvature  # those whose name contains it
+    .venv/bin/python tests/mutation/probe.py --mutants my.toml # another list, same format
 """
 from __future__ import annotations
 
@@ -80,8 +81,9 @@ def run(mutant: dict, copy: Path) -> tuple[bool, str]:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="apply each mutant of tests/mutation/mutants.toml alone and run its tests")
     ap.add_argument("--only", default="", help="only the mutants whose name contains this text")
+    ap.add_argument("--mutants", type=Path, default=MUTANTS, help=f"the list of mutants (default: {MUTANTS.name})")
     args = ap.parse_args(argv)
-    mutants = [m for m in load_mutants() if args.only in m["name"]]
+    mutants = [m for m in load_mutants(args.mutants) if args.only in m["name"]]
     if not mutants:
         print(f"probe: no mutant's name contains {args.only!r}", file=sys.stderr)
         return 2
