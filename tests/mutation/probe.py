@@ -83,7 +83,11 @@ def main(argv=None) -> int:
     ap.add_argument("--only", default="", help="only the mutants whose name contains this text")
     ap.add_argument("--mutants", type=Path, default=MUTANTS, help=f"the list of mutants (default: {MUTANTS.name})")
     args = ap.parse_args(argv)
-    mutants = [m for m in load_mutants(args.mutants) if args.only in m["name"]]
+    try:
+        mutants = [m for m in load_mutants(args.mutants) if args.only in m["name"]]
+    except SystemExit as err:          # a bad list is an input error: its sentence and status 2
+        print(err, file=sys.stderr)
+        return 2
     if not mutants:
         print(f"probe: no mutant's name contains {args.only!r}", file=sys.stderr)
         return 2
