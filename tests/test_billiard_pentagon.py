@@ -87,14 +87,64 @@ def test_python_block_and_controller_fmu_agree(step):
         np.testing.assert_allclose(a[name][acting], b[name][acting], rtol=0, atol=1e-10, err_msg=name)
 
 
-def test_energy_jumps_only_by_the_control_work():
-    """The plant is elastic: across each impact the kinetic energy is unchanged (pre- and
-    post-event samples at the same time)."""
-    _, r = run(None, 1e-3)
-    idx = np.flatnonzero(r.side == -1)
-    pre, post = r["plant.energy"][idx], r["plant.energy"][idx + 1]
-    assert np.all(r.time[idx] == r.time[idx + 1])
-    np.testing.assert_allclose(pre, post, rtol=1e-12, atol=1e-14)
+@pytest.mark.parametrize("variant", [None, "fmi3"])
+def test_energy_jumps_only_by_the_control_work(variant):
+    """The plant is elastic (e = 1, m = R = 1) and the only force on it is the controller's u, held
+    over each step (the Python block, or as FMI 3.0 the C controller without output derivatives):
+    from each row to the next without an event between them, the kinetic energy T = |v|^2 / 2
+    changes by the work of that u, u . (q(t_j+1) - q(t_j)) exactly (v = q'); over an impact it
+    does not change, on rows that really are the two sides of it: the row before shows the flight's
+    velocity v(t_j) + u (t_impact - t_j) from the previous row, moving out into the circle
+    (v . n > 0 at the flight's point of impact n), the row after its reflection, v.n reversed and
+    v.t kept (the angle of incidence is the angle of reflection), |v| the same."""
+    # failed before: both energies were read on the post-event state (the FMI 2.0 row before
+    # carries the pre-impact values only for the velocities, v_pre); fails if the row before an
+    # impact shows the post-impact velocity (the master's self._row(set(), ...), the kernel's v_pre
+    # taken after the impact, an FMI 3.0 snapshot not kept or taken after event mode's update), if
+    # a block's output there is not the one that acted, or if an impact is not elastic
+    _, r = run(variant, 1e-3)
+    x, y, vx, vy = (r[f"plant.{n}"] for n in ("x", "y", "vx", "vy"))
+    ux, uy = r["plant.ux"], r["plant.uy"]        # what acted on the plant over the step from each row
+    kinetic = 0.5 * (vx ** 2 + vy ** 2)
+    assert np.max(np.abs(r["plant.energy"][r.side != -1] - kinetic[r.side != -1])) <= 4e-16
+    # between events: the work of the held u over each step
+    j = np.flatnonzero((r.side[:-1] != -1) & (r.side[1:] != 1))
+    work = ux[j] * (x[j + 1] - x[j]) + uy[j] * (y[j + 1] - y[j])
+    step_err = np.max(np.abs(kinetic[j + 1] - kinetic[j] - work))
+    # over the whole run the impacts add nothing: T(end) - T(start) is the sum of the work
+    total_err = abs(kinetic[-1] - kinetic[0] - np.sum(work))
+    impacts = r.event_times("plant")
+    assert len(impacts) == 12
+    worst = dict.fromkeys(("flight", "circle", "normal", "tangent", "energy"), 0.0)
+    for t in impacts:
+        at = np.flatnonzero(np.abs(r.time - t) <= 1e-9)      # an impact 4e-10 s before a time event is at its point
+        assert list(r.side[at]) == [-1, 1] and list(r.held[at]) == [True, False]
+        before, after = at
+        prev = before - 1
+        assert r.side[prev] != -1 and r.time[prev] < t
+        if "controller" in r.held_outputs:     # a block: the row before shows the output it held, which acted
+            assert (r["controller.ux"][before], r["controller.uy"][before]) == (ux[prev], uy[prev]) == (ux[before], uy[before])
+        # the flight from the previous row under the held u (m = 1), up to the impact
+        tau = t - r.time[prev]
+        u = np.array([ux[prev], uy[prev]])
+        v_flight = np.array([vx[prev], vy[prev]]) + u * tau
+        q_flight = np.array([x[prev], y[prev]]) + np.array([vx[prev], vy[prev]]) * tau + u * tau ** 2 / 2
+        v_minus, v_plus = np.array([vx[before], vy[before]]), np.array([vx[after], vy[after]])
+        n = q_flight / np.hypot(*q_flight)
+        tangent = np.array([-n[1], n[0]])
+        assert v_minus @ n > 0.6 and v_plus @ n < -0.6      # out into the circle before, back in after
+        worst["flight"] = max(worst["flight"], np.max(np.abs(v_minus - v_flight)))
+        worst["circle"] = max(worst["circle"], abs(np.hypot(*q_flight) - 1.0))
+        worst["normal"] = max(worst["normal"], abs(v_plus @ n + v_minus @ n))
+        worst["tangent"] = max(worst["tangent"], abs(v_plus @ tangent - v_minus @ tangent))
+        worst["energy"] = max(worst["energy"], abs(r["plant.energy"][after] - kinetic[before]))
+    print(f"\n{variant or 'block'}: step work {step_err:.3g} J, run work {total_err:.3g} J; at the impacts: "
+          + ", ".join(f"{k} {v:.3g}" for k, v in worst.items()))
+    # measured: 1.1e-15 J a step, 4.9e-14 J over the run's 12500 steps; the flight 0 (a few ulps
+    # allowed), 7.6e-15 m off the circle, 3.3e-16 m/s in v.n, v.t and 3.3e-16 J in T
+    assert step_err <= 2e-14 and total_err <= 5e-13
+    assert worst["flight"] <= 1e-14 and worst["circle"] <= 1e-13
+    assert worst["normal"] <= 1e-14 and worst["tangent"] <= 1e-14 and worst["energy"] <= 1e-14
 
 
 def test_impact_and_time_event_at_an_integer_are_one_event_point():

@@ -1,6 +1,7 @@
 """Event points of the master, in numbers: several event kinds at one instant on two contacts of
 one plant delivered together, both samples of an impact (side -1 shows what acted up to the event,
-side +1 what follows it), and the record's connection check failing just outside its bound.
+side +1 what follows it) through the FMI 2.0 and the FMI 3.0 path, and the record's connection
+check failing just outside its bound.
 
 The arm's numbers are checked against its mechanics written here from its Lagrangian (model.toml:
 M(theta2), the potential of the two links, the end effector's kinematics), integrated by scipy;
@@ -13,8 +14,10 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from blocks import SampledPush, TorqueLog
+from cosim.build import fmu_path
 from cosim.components import BlockComponent, FMUComponent
 from cosim.contract import EventKind
+from cosim.fmu import FMU
 from cosim.master import Connection, Master
 
 # ---------------------------------------------------------------- TwoLinkArm, independently
@@ -222,26 +225,34 @@ def test_a_closed_contact_set_leaving_detaches_only_if_its_flight_rises_above_ze
 H0, E, GBALL = 1.0, 0.8, 9.81
 
 
-def drop_ball(open_fmu, stop=2.0, step=0.05):
-    """BouncingBall dropped from H0, pushed by a SampledPush block from its sampled h and v (no
-    force before 0.5 s, after the first impact at 0.45 s)."""
-    comps = {"ball": FMUComponent("ball", open_fmu("BouncingBall"), {"h0": H0, "e": E, "g": GBALL}),
-             "push": BlockComponent("push", SampledPush())}
-    connections = [Connection("ball.h", "push.h", "connections[0]"), Connection("ball.v", "push.v", "connections[1]"),
-                   Connection("push.F", "ball.F", "connections[2]")]
-    master = Master(comps, connections, step, record=["ball.h", "ball.v", "ball.v_pre"])
-    return master.run(0.0, stop), comps["push"].block
+def drop_ball(fmus, fmi=2, push=None, stop=2.0, step=0.05):
+    """BouncingBall (its FMI `fmi` FMU) dropped from H0, pushed by a block from its sampled h and v
+    (by default SampledPush: no force before 0.5 s, after the first impact at 0.45 s)."""
+    push = push or SampledPush()
+    with FMU(fmu_path(fmus["BouncingBall"].parent, "BouncingBall", fmi)) as fmu:
+        comps = {"ball": FMUComponent("ball", fmu, {"h0": H0, "e": E, "g": GBALL}),
+                 "push": BlockComponent("push", push)}
+        connections = [Connection("ball.h", "push.h", "connections[0]"), Connection("ball.v", "push.v", "connections[1]"),
+                       Connection("push.F", "ball.F", "connections[2]")]
+        master = Master(comps, connections, step, record=["ball.h", "ball.v", "ball.v_pre"])
+        return master.run(0.0, stop), push
 
 
-def test_both_samples_of_an_impact(open_fmu):
-    """At every located impact of the ball: the sample before it shows v = v_pre (the first one
-    -sqrt(2 g h0)), the block's output and every input as they were on the previous sample; the
-    sample after it shows v = -e v_pre and the block's inputs equal to the ball's outputs."""
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_both_samples_of_an_impact(fmus, fmi):
+    """At every located impact of the ball, as FMI 2.0 (rolled back and stepped to it: v_pre) and as
+    FMI 3.0 (returning early: the values read before event mode): the sample before it shows
+    v = v_pre (the first one -sqrt(2 g h0)), the block's output and every input as they were on the
+    previous sample; the sample after it shows v = -e v_pre and the block's inputs equal to the
+    ball's outputs."""
     # fails if the master records the sample before an event without the pre-impact velocities
     # (self._row(set(), rows[-1]): v there is -e v_pre), without the held-outputs branch for blocks
     # (push.F there is the block's output at the event time, k_t (t_ev - t_prev) away from what it
-    # held), or exchanges before that sample (push.v there is the post-impact velocity)
-    r, push = drop_ball(open_fmu)
+    # held), or exchanges before that sample (push.v there is the post-impact velocity); as FMI 3.0
+    # also if the values before the event are not kept (pre_reader reading the current ones) or
+    # are read after fmi3EnterEventMode's update (v there is -e v_pre)
+    r, push = drop_ball(fmus, fmi)
+    assert r.rollbacks == (0 if fmi == 3 else 3)
     impacts = [e.t for e in r.events if e.component == "ball" and e.kind == EventKind.IMPACT]
     assert len(impacts) == 3
     for k, t_ev in enumerate(impacts):
@@ -277,7 +288,7 @@ def test_both_samples_of_an_impact(open_fmu):
             assert abs(push.output(t_ev, u_prev)["F"] - r["push.F"][prev]) > 1e-3
 
 
-def test_connection_mismatch_fails_just_outside_its_bound(open_fmu):
+def test_connection_mismatch_fails_just_outside_its_bound(fmus):
     """None for the run of the ball; an input off by 1e-12 on the sample after an impact is that
     connection at that time, 1e-12 off; so is an input off by 1e-12 on the sample before an impact
     (it must be the one of the previous sample), and a block's output there (it must be what the
@@ -285,7 +296,7 @@ def test_connection_mismatch_fails_just_outside_its_bound(open_fmu):
     # fails if connection_mismatch compares with a tolerance (np.isclose, err > 1e-11 ...), skips
     # the samples after events, does not check the inputs on held samples (compares them with
     # themselves), or does not check the held outputs of blocks there
-    r, _ = drop_ball(open_fmu)
+    r, _ = drop_ball(fmus)
     assert r.connection_mismatch() is None
     t_ev = next(e.t for e in r.events if e.component == "ball" and e.kind == EventKind.IMPACT)
     before, after = np.flatnonzero(r.time == t_ev)

@@ -1,0 +1,255 @@
+"""Both rows of an event against closed forms, through the FMI 2.0 path (the plant rolled back and
+stepped to the event: its `<v>_pre` outputs) and the FMI 3.0 one (the plant returning early: its
+values read before event mode).
+
+A block's output: the row before an event shows what the block held since the last point (its law
+at that point, from the inputs it sampled at the point before), the row after it the law at the
+event from the inputs after the event: at an impact of the BouncingBall (h = 0, v = -e v_pre) and
+at the block's own time event, inside a flight whose state is the closed form of a body under a
+held force.
+
+The arm's end effector (TwoLinkArm, scenarios/arm_cyclic_pdplus.toml: 85 impacts on the ground
+under the PD+ supervisor): the row before each impact is the flight up to it (integrated here by
+scipy from the previous row under the torques that acted), the row after it Newton's frictionless
+impact law in the kinetic metric, written here from the arm's Lagrangian (model.toml: M(q), the
+ground's gap y(q) and its gradient row W):
+    q'+ = q'- - (1 + e) M^-1 W^T (W q'-) / (W M^-1 W^T),  so  W q'+ = -e W q'-,
+    J_t q'+ = J_t q'- - (1 + e) (J_t M^-1 W^T) (W q'-) / (W M^-1 W^T),
+    T+ - T- = -(1 - e^2)/2 (W q'-)^2 / (W M^-1 W^T),
+with e = e_n = 0.7, and e = 0 at the last impact of each accumulation (its remaining bounces summed,
+the contact closed after them).
+"""
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from blocks import SampledPush
+from cosim.build import ROOT
+from cosim.contract import Event, EventKind
+from cosim.scenario import Scenario
+from test_event_points import E, GBALL, G, L1, L2, M1, M2, arm_mass, arm_rhs, drop_ball, tip, tip_jacobian
+
+# ---------------------------------------------------------------- a block's output on both rows
+
+K_T, K_V, K_H, T_ON = (SampledPush.parameters[k] for k in ("k_t", "k_v", "k_h", "t_on"))
+T_SWITCH, C1 = 0.8123, 1.5        # inside the first flight after the impact at 0.45 s, off the 0.05 s grid
+
+
+class SwitchedPush(SampledPush):
+    """SampledPush whose force steps up by c1 at its time event t_switch."""
+    parameters = {**SampledPush.parameters, "t_switch": T_SWITCH, "c1": C1}
+
+    def start(self, t):
+        self.c = 0.0
+
+    def output(self, t, u):
+        return {"F": super().output(t, u)["F"] + self.c}
+
+    def next_event(self, t):
+        return self.t_switch if t < self.t_switch else math.inf
+
+    def event(self, t, events, u):
+        if t >= self.t_switch:
+            self.c = self.c1
+
+
+def push_law(t, h, v):
+    """The force of SwitchedPush at t from the inputs (h, v): 0 before t_on, then
+    k_t (t - t_on) - k_v v + k_h h, and c1 more from t_switch on."""
+    return (0.0 if t < T_ON else K_T * (t - T_ON) - K_V * v + K_H * h) + (C1 if t >= T_SWITCH else 0.0)
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_a_blocks_output_before_and_after_its_time_event(fmus, fmi):
+    """At t_switch (a time event of the block, the ball in flight): two rows; the one before shows
+    the force the block held since the grid point before (its law there, from the inputs sampled at
+    the point before that) and the ball's flight under it, v = v_j + (F - g) tau,
+    h = h_j + v_j tau + (F - g) tau^2 / 2 (m = 1); the one after, the same ball and the law at
+    t_switch from it with the new offset; the next point, the law there from the inputs sampled at
+    the event."""
+    # fails if the row before shows the block's output at the event (the held-outputs branch
+    # disabled: its law at t_switch, k_t (t_switch - t_j) away), if the block's output after the
+    # event is not computed again from the post-event inputs (the output computed before its
+    # reaction: no c1), or if an exchange precedes the row before (ball.F there is the new force)
+    r, _ = drop_ball(fmus, fmi, SwitchedPush())
+    assert Event(T_SWITCH, "push", EventKind.TIME) in r.events
+    at = np.flatnonzero(r.time == T_SWITCH)
+    assert list(r.side[at]) == [-1, 1] and list(r.held[at]) == [True, False]
+    before, after = at
+    prev = before - 1
+    assert r.side[prev] == 0 and abs(r.time[prev] - 0.8) <= 1e-15 and r.side[prev - 1] == 0
+    F, h, v = r["push.F"], r["ball.h"], r["ball.v"]
+    # before: the output held since the last point, what acted on the ball
+    held = push_law(r.time[prev], h[prev - 1], v[prev - 1])
+    assert abs(F[prev] - held) <= 1e-15 and F[before] == F[prev] and r["ball.F"][before] == F[prev]
+    tau = T_SWITCH - r.time[prev]
+    v_flight = v[prev] + (F[prev] - GBALL) * tau
+    h_flight = h[prev] + v[prev] * tau + (F[prev] - GBALL) * tau ** 2 / 2
+    err_v, err_h = abs(v[before] - v_flight), abs(h[before] - h_flight)
+    # after: the ball as it was (no event of its own), the law at t_switch from it, with c1
+    assert (h[after], v[after]) == (h[before], v[before])
+    assert (r["push.h"][after], r["push.v"][after]) == (h[after], v[after])
+    err_after = abs(F[after] - push_law(T_SWITCH, h[after], v[after]))
+    assert r["ball.F"][after] == F[after] and abs(F[after] - F[before]) > C1 / 2
+    # the next point: the law there from the inputs sampled at the event point
+    nxt = after + 1
+    assert r.side[nxt] == 0 and abs(r.time[nxt] - 0.85) <= 1e-15
+    err_next = abs(F[nxt] - push_law(r.time[nxt], h[after], v[after]))
+    print(f"\nFMI {fmi}: flight v {err_v:.3g} m/s, h {err_h:.3g} m; law after {err_after:.3g} N, next {err_next:.3g} N")
+    # measured: 0, 1.1e-16 m, 0, 0 (a few ulps of forces of 1-3 N allowed)
+    assert err_v <= 1e-14 and err_h <= 1e-14 and err_after <= 1e-14 and err_next <= 1e-14
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_a_blocks_output_before_and_after_each_impact(fmus, fmi):
+    """At every impact of the ball pushed by SwitchedPush: the row before shows the force held
+    since the previous point (the law there, from the inputs sampled at the point before), the row
+    after the law at the impact from the post-impact ball, h = 0 and v = -e v_pre (Newton's law),
+    v_pre being the flight's: -sqrt(2 g h0) at the first impact, then the closed form of the flight
+    under the held forces from the previous impact's row after."""
+    # fails if the row before shows the block's output at the impact (held-outputs branch disabled),
+    # the post-impact velocity (the master's row without the struck plant, the kernel's v_pre taken
+    # after the impact, an FMI 3.0 snapshot lost or read after event mode), or if the block's output
+    # after it comes from the pre-impact inputs
+    r, _ = drop_ball(fmus, fmi, SwitchedPush())
+    impacts = r.event_times("ball")
+    assert len(impacts) == 3
+    F, h, v = r["push.F"], r["ball.h"], r["ball.v"]
+    worst = dict.fromkeys(("held", "v_pre", "law_after"), 0.0)
+    for k, t in enumerate(impacts):
+        at = np.flatnonzero(r.time == t)
+        assert list(r.side[at]) == [-1, 1]
+        before, after = at
+        prev = before - 1
+        assert r.side[prev] != -1
+        u_sampled = (h[prev - 1], v[prev - 1]) if r.side[prev] == 0 else (h[prev], v[prev])
+        assert F[before] == F[prev] and r["ball.F"][before] == F[prev]
+        worst["held"] = max(worst["held"], abs(F[prev] - push_law(r.time[prev], *u_sampled)))
+        if k == 0:
+            v_pre = -math.sqrt(2 * GBALL * 1.0)
+        else:       # the flight from the previous impact, the force held over each step
+            start = np.flatnonzero(r.time == impacts[k - 1])[-1]
+            v_pre = v[start] + sum((F[j] - GBALL) * (r.time[j + 1] - r.time[j]) for j in range(start, before))
+        worst["v_pre"] = max(worst["v_pre"], abs(v[before] - v_pre))
+        assert abs(h[after]) <= 1e-15 and abs(v[after] + E * v_pre) <= 1e-14
+        worst["law_after"] = max(worst["law_after"], abs(F[after] - push_law(t, 0.0, -E * v_pre)))
+        if t > T_ON:         # the output the block held is not its law at the impact
+            assert abs(F[before] - push_law(t, h[prev], v[prev])) > 1e-3
+    print(f"\nFMI {fmi}: " + ", ".join(f"{k} {x:.3g}" for k, x in worst.items()))
+    # measured: 0, 8.9e-16 m/s, 6.7e-16 N
+    assert worst["held"] <= 1e-15 and worst["v_pre"] <= 1e-14 and worst["law_after"] <= 1e-14
+
+
+# ---------------------------------------------------------------- the arm's end effector
+
+E_N = 0.7           # model.toml's e_n, which arm_cyclic_pdplus keeps
+
+
+def potential(q):
+    """V(q) of the two links (masses at their middles)."""
+    return G * (M1 * L1 / 2 * math.sin(q[0]) + M2 * (L1 * math.sin(q[0]) + L2 / 2 * math.sin(q[0] + q[1])))
+
+
+def frictionless_impact(q, v_minus, e):
+    """Newton's law on the ground alone, in the kinetic metric: (q'+, the tangential tip velocity
+    after it, the kinetic energy it takes away)."""
+    J = tip_jacobian(q)
+    W, J_t = J[1], J[0]
+    Mi = np.linalg.inv(arm_mass(q))
+    delassus = W @ Mi @ W
+    v_plus = v_minus - (1 + e) * Mi @ W * (W @ v_minus) / delassus
+    tangential = J_t @ v_minus - (1 + e) * (J_t @ Mi @ W) * (W @ v_minus) / delassus
+    return v_plus, tangential, (1 - e * e) / 2 * (W @ v_minus) ** 2 / delassus
+
+
+def flight(q, v, tau, t0, t1):
+    """The arm in free flight under constant torques from (q, v) at t0 to t1: (q, v) then."""
+    sol = solve_ivp(lambda t, y: np.r_[y[2:], np.linalg.solve(arm_mass(y[:2]), arm_rhs(y[:2], y[2:], tau))],
+                    (t0, t1), np.r_[q, v], method="DOP853", rtol=1e-13, atol=1e-15)
+    return sol.y[:2, -1], sol.y[2:, -1]
+
+
+@pytest.fixture(scope="module", params=[None, "fmi3"])
+def arm_run(request, fmus):
+    sc = Scenario(ROOT / "scenarios" / "arm_cyclic_pdplus.toml", request.param)
+    sc.signals = sc.signals + ["arm.energy"]
+    return request.param, sc.run()
+
+
+def impact_rows(r):
+    """(t, e, before, after, prev) of every impact of the arm: e the restitution Newton's law takes
+    there (0 at the last impact of an accumulation, which the contact's closing follows), the rows
+    on both sides of it and the row the step to it started from."""
+    arm = [e for e in r.events if e.component == "arm"]
+    out = []
+    for i, ev in enumerate(arm):
+        if ev.kind != EventKind.IMPACT:
+            continue
+        following = next((x for x in arm[i + 1:] if x.t > ev.t), None)
+        e = 0.0 if following is not None and following.kind == EventKind.CLOSED else E_N
+        at = np.flatnonzero(r.time == ev.t)
+        assert list(r.side[at]) == [-1, 1] and list(r.held[at]) == [True, False], ev
+        out.append((ev.t, e, at[0], at[1], at[0] - 1))
+    return out
+
+
+def joint(r, row):
+    return (np.array([r["arm.theta1"][row], r["arm.theta2"][row]]),
+            np.array([r["arm.omega1"][row], r["arm.omega2"][row]]))
+
+
+def test_the_row_before_each_arm_impact_is_the_flight_up_to_it(arm_run):
+    """The row before each impact is the state of the flight from the previous row under the
+    torques that acted (the block's held output, the plant's inputs there), integrated by scipy:
+    q and q'- (not q'+), the tip on the ground and approaching it."""
+    # fails if the row before shows the post-impact velocities (the master's row without the struck
+    # plant, the kernel's v_pre taken after the impact, an FMI 3.0 snapshot lost or taken after
+    # event mode's update), or the supervisor's output at the impact instead of the one it held
+    variant, r = arm_run
+    rows = impact_rows(r)
+    assert len(rows) == 85 and sum(e == 0.0 for _, e, *_ in rows) == 4     # four accumulations
+    err, on_ground = 0.0, 0.0
+    for t, e, before, after, prev in rows:
+        assert r.side[prev] != -1 and r["arm.on_ground"][prev] == 0 and r.time[prev] < t
+        tau = np.array([r["arm.tau1"][before], r["arm.tau2"][before]])
+        assert list(tau) == [r["arm.tau1"][prev], r["arm.tau2"][prev]] == [r["pd.tau1"][before], r["pd.tau2"][before]]
+        assert [r["pd.tau1"][after], r["pd.tau2"][after]] == [r["arm.tau1"][after], r["arm.tau2"][after]]
+        q_f, v_f = flight(*joint(r, prev), tau, r.time[prev], t)
+        q, v_minus = joint(r, before)
+        err = max(err, np.max(np.abs(np.r_[q - q_f, v_minus - v_f])))
+        on_ground = max(on_ground, abs(tip(q)[1]))
+        assert tip_jacobian(q)[1] @ v_minus < 0
+    print(f"\n{variant or 'FMI 2'}: {len(rows)} impacts, the row before off the flight by {err:.3g}, tip off the ground by {on_ground:.3g} m")
+    assert err <= 1e-14 and on_ground <= 1e-14      # measured: 2.2e-16, 1.7e-16 m
+
+
+def test_both_rows_of_each_arm_impact_obey_the_frictionless_impact_law(arm_run):
+    """Between the rows of each impact: q the same, q'+ the closed form from q'-, so W q'+ = -e W q'-,
+    the tip's tangential velocity and the kinetic energy as the law says; the tip velocity and the
+    energy recorded after it are those of q'+ (and, as FMI 3.0, before it those of q'-)."""
+    # fails if either row shows the other side's velocities (the ratio W q'+ / W q'- is then -1 or
+    # 1/e), or if the impact takes another restitution
+    variant, r = arm_run
+    worst = dict.fromkeys(("q'+", "W q'+", "J_t q'+", "T+ - T-", "tip v", "energy"), 0.0)
+    for t, e, before, after, _ in impact_rows(r):
+        q, v_minus = joint(r, before)
+        q_after, v_plus = joint(r, after)
+        assert np.array_equal(q_after, q)
+        law, tangential, loss = frictionless_impact(q, v_minus, e)
+        J, M = tip_jacobian(q), arm_mass(q)
+        kinetic_minus, kinetic_plus = 0.5 * v_minus @ M @ v_minus, 0.5 * v_plus @ M @ v_plus
+        worst["q'+"] = max(worst["q'+"], np.max(np.abs(v_plus - law)))
+        worst["W q'+"] = max(worst["W q'+"], abs(J[1] @ v_plus + e * J[1] @ v_minus))
+        worst["J_t q'+"] = max(worst["J_t q'+"], abs(J[0] @ v_plus - tangential))
+        worst["T+ - T-"] = max(worst["T+ - T-"], abs(kinetic_plus - kinetic_minus + loss))
+        sides = [(after, v_plus, kinetic_plus)] + ([(before, v_minus, kinetic_minus)] if variant == "fmi3" else [])
+        for row, velocity, kinetic in sides:
+            tip_v = np.array([r["arm.vx"][row], r["arm.vy"][row]])
+            worst["tip v"] = max(worst["tip v"], np.max(np.abs(tip_v - J @ velocity)))
+            worst["energy"] = max(worst["energy"], abs(r["arm.energy"][row] - kinetic - potential(q)))
+    print(f"\n{variant or 'FMI 2'}: " + ", ".join(f"{k} {x:.3g}" for k, x in worst.items()))
+    # measured: 1.1e-16 rad/s, 2.8e-17 and 4.9e-17 m/s, 1.4e-17 J, 6.9e-18 m/s, 0 J
+    assert worst["q'+"] <= 1e-14 and worst["W q'+"] <= 2e-15 and worst["J_t q'+"] <= 2e-15
+    assert worst["T+ - T-"] <= 1e-15 and worst["tip v"] <= 5e-16 and worst["energy"] <= 1e-14
