@@ -1,0 +1,346 @@
+"""Every check kind of cosim/checks.py on hand-made records (cosim.master.Result): each holds with its
+signal exactly at its bound (every bound is inclusive) and fails one double beyond it, and each leaves
+out what its doc says it leaves out: the bound, conservation and reference checks the row before an
+event, the bound with ``between_events`` both rows of an event, every windowed kind what lies outside
+[after, before]; at_impacts reads the row after each impact. Each table is validated and evaluated
+as a scenario's [[checks]] are (validate_check, evaluate_check). The numbers are binary fractions, so
+that a deviation lands exactly on its tolerance and the next double is the smallest excursion past it."""
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.checks import evaluate_check, validate_check
+from cosim.contract import Event, EventKind
+from cosim.master import Result
+
+COMPONENTS = {"ball": None, "arm": None, "ctrl": None}
+SCENARIO = Path("s.toml")   # in messages only; a reference is read next to its own scenario
+TOL = 2.0 ** -20                  # a tolerance, binary: 1 + TOL, 2 - TOL ... are exact
+INF = math.inf
+
+# The rows of a record with an event at t = 1 (rows 2 and 3) between grid points.
+TIMES, SIDES = (0.0, 0.5, 1.0, 1.0, 1.5, 2.0), (0, 0, -1, 1, 0, 0)
+PRE, POST, GRID = 2, 3, 4         # the row before the event, the row after it, a grid point after it
+
+
+def past(x, toward=INF):
+    """The next double after x toward `toward`: the smallest step beyond a bound that x meets exactly."""
+    return float(np.nextafter(x, toward))
+
+
+def judge(table, result, path=SCENARIO):
+    """The check `table` on `result`, validated and evaluated as checks[0] of the scenario `path`."""
+    validate_check(table, "checks[0]", COMPONENTS, path)
+    return evaluate_check(path, 0, table, result)
+
+
+def assert_trials(table, trials, path=SCENARIO):
+    """Each trial (record, whether the check holds on it, a part of its detail or a tuple of parts)
+    judged by `table`."""
+    for result, passed, detail in trials:
+        check = judge(table, result, path)
+        parts = (detail,) if isinstance(detail, str) else detail
+        assert check.passed == passed and all(p in check.detail for p in parts), (table, result.values[:, 0], check)
+
+
+def record(rows, names=("ball.h",), events=()):
+    """A Result of rows (t, side, one value per name); side 0 is a grid point, -1 the row before an
+    event (what acted up to it: held), +1 the row after it."""
+    a = np.array(rows, dtype=float)
+    side = a[:, 1].astype(int)
+    return Result(list(names), a[:, 0], a[:, 2:], events=list(events), side=side, held=side == -1)
+
+
+def trace(*columns, events=(), names=("ball.h",)):
+    """A record on TIMES/SIDES with the given columns, one value per row each."""
+    return record(list(zip(TIMES, SIDES, *columns)), names, events)
+
+
+def with_row(values, row, value):
+    return [value if k == row else v for k, v in enumerate(values)]
+
+
+def impacts(times, post=None, component="ball"):
+    """A record of ball.v with an impact of `component` at each of `times`: grid rows at 0 and one second
+    after the last impact, and both rows of every impact, -9 before it (never the value checked) and
+    `post` after it (0 if not given)."""
+    post = [0.0] * len(times) if post is None else post
+    rows = ([(0.0, 0, 0.0)] + [row for t, p in zip(times, post) for row in ((t, -1, -9.0), (t, 1, p))]
+            + [(max(times, default=0.0) + 1.0, 0, 0.0)])
+    return record(rows, ("ball.v",), [Event(t, component, EventKind.IMPACT, "floor") for t in times])
+
+
+# ---------------------------------------------------------------------------------------------- bound
+
+# (keys, the other samples, the peak at the bound, the next double beyond, the bound the peak meets)
+BOUNDS = [
+    ({"max": 2.0}, 1.0, 2.0, past(2.0), "max"),
+    ({"min": -2.0}, 1.0, -2.0, past(-2.0, -INF), "min"),
+    ({"min": -2.0, "max": 2.0}, 0.0, 2.0, past(2.0), "max"),
+    ({"min": -2.0, "max": 2.0}, 0.0, -2.0, past(-2.0, -INF), "min"),
+    ({"max": 2.0, "abs": True}, 1.0, -2.0, past(-2.0, -INF), "max"),    # |y| <= 2: a negative peak
+    ({"min": 0.5, "abs": True}, -1.0, -0.5, past(-0.5, 0.0), "min"),    # |y| >= 0.5: toward 0 fails
+]
+
+
+@pytest.mark.parametrize("keys, other, at, beyond, meets", BOUNDS)
+def test_a_bound_holds_at_its_bound_and_fails_one_double_beyond(keys, other, at, beyond, meets):
+    """The peak on a grid row after the event: 5 samples judged (the row before the event is not)."""
+    table = {"kind": "bound", "signal": "ball.h", **keys}
+    shown = (f"{meets} {abs(at) if keys.get('abs') else at:.3e} (bound {keys[meets]:g})", " over 5 samples")
+    assert_trials(table, [(trace(with_row([other] * 6, GRID, y)), passed, shown)
+                          for y, passed in [(at, True), (beyond, False)]])
+
+
+# (keys, the row of a value 3 above a max of 2, whether the check holds, the samples judged)
+BOUND_ROWS = [
+    ({}, PRE, True, 5),                           # the row before an event is left out
+    ({}, POST, False, 5),                         # the row after it is judged
+    ({"between_events": True}, POST, True, 4),    # only grid points: neither row of an event
+    ({"between_events": True}, PRE, True, 4),
+    ({"between_events": True}, GRID, False, 4),
+    ({"after": 0.5}, 1, False, 4),                # the window is closed: t = after is in it
+    ({"after": past(0.5)}, 1, True, 3),
+    ({"before": 1.5}, GRID, False, 4),            # t = before is in it
+    ({"before": past(1.5, 0.0)}, GRID, True, 3),
+]
+
+
+@pytest.mark.parametrize("keys, row, holds, samples", BOUND_ROWS)
+def test_a_bound_judges_the_rows_its_doc_says(keys, row, holds, samples):
+    table = {"kind": "bound", "signal": "ball.h", "max": 2.0, **keys}
+    check = judge(table, trace(with_row([1.0] * 6, row, 3.0)))
+    assert check.passed == holds and check.detail == f"max {1.0 if holds else 3.0:.3e} (bound 2) over {samples} samples"
+
+
+# --------------------------------------------------------------------------------------- impact_times
+
+IMPACT_TIMES = {   # id: (keys, trials: impact times, whether the check holds, a part of its detail)
+    "count": ({"count": 3}, [([1, 2, 3], True, "3 impacts, expected 3"), ([1, 2, 3, 4], False, "4 impacts, expected 3"),
+                             ([1, 2], False, "2 impacts, expected 3")]),
+    "count of every impact, from_impact or not": ({"count": 3, "from_impact": 2}, [([1, 2, 3], True, "3 impacts")]),
+    "min_count": ({"min_count": 3}, [([1, 2, 3], True, "3 impacts, at least 3"), ([1, 2, 3, 4], True, "4 impacts"),
+                                     ([1, 2], False, "2 impacts, at least 3")]),
+    "integers": ({"rule": "integers", "tol": TOL}, [
+        ([1, 2 + TOL, 3 - TOL], True, f"max distance to an integer from impact 1 on: {TOL:.3e} (tol {TOL:g})"),
+        ([1, past(2 + TOL), 3 - TOL], False, f"from impact 1 on: {TOL:.3e}"),
+        ([1, 2 + TOL, past(3 - TOL, 0.0)], False, f"from impact 1 on: {TOL:.3e}")]),
+    "integers from impact 2": ({"rule": "integers", "from_impact": 2, "tol": TOL}, [
+        ([0.5, 2 + TOL, 3], True, f"from impact 2 on: {TOL:.3e}"), ([0.5, past(2 + TOL), 3], False, "from impact 2")]),
+    "times": ({"times": [0.5, 1.25, 2.0], "tol": TOL}, [
+        ([0.5 + TOL, 1.25 - TOL, 2.0], True, f"max deviation {TOL:.3e} from 3 given times (tol {TOL:g})"),
+        ([0.5, past(1.25 - TOL, 0.0), 2.0], False, f"max deviation {TOL:.3e}"),
+        ([0.5, 1.25], False, "2 impacts, max deviation 0.000e+00 from 3 given times")]),   # one impact short
+    "times from impact 2": ({"times": [1.25, 2.0], "from_impact": 2, "tol": TOL}, [
+        ([0.5, 1.25 + TOL, 2.0], True, f"max deviation {TOL:.3e} from 2 given times"),
+        ([0.5, 1.25, past(2.0 + TOL)], False, f"max deviation {TOL:.3e}")]),
+    "interval": ({"interval": 0.5, "tol": TOL}, [
+        ([1, 1.5 + TOL, 2 + 2 * TOL], True, f"intervals from impact 1 on from 0.5: {TOL:.3e} (tol {TOL:g})"),
+        ([1, 1.5 + TOL, past(2 + 2 * TOL)], False, f"from 0.5: {TOL:.3e}"),
+        ([1, 1.5 - TOL, 2 - 2 * TOL], True, f"from 0.5: {TOL:.3e}"),
+        ([1, past(1.5 - TOL, 0.0), 2 - 2 * TOL], False, f"from 0.5: {TOL:.3e}")]),
+    "interval from impact 2": ({"interval": 0.5, "from_impact": 2, "tol": TOL}, [
+        ([0.25, 1, 1.5 + TOL], True, f"intervals from impact 2 on from 0.5: {TOL:.3e}"),
+        ([0.25, 1, past(1.5 + TOL)], False, f"from 0.5: {TOL:.3e}")]),
+}
+
+
+@pytest.mark.parametrize("keys, trials", IMPACT_TIMES.values(), ids=IMPACT_TIMES.keys())
+def test_impact_times_hold_at_their_tolerance_and_fail_one_double_beyond(keys, trials):
+    table = {"kind": "impact_times", "component": "ball", **keys}
+    assert_trials(table, [(impacts(times), passed, detail) for times, passed, detail in trials])
+
+
+def test_impact_times_count_the_impacts_of_their_component_once_per_instant():
+    """Two contacts struck at once are one impact; the arm's impacts and the ball's closings are not the ball's."""
+    r = impacts([1, 2, 3])
+    r.events += [Event(2.0, "ball", EventKind.IMPACT, "wall"), Event(2.5, "arm", EventKind.IMPACT, "floor"),
+                 Event(2.5, "ball", EventKind.CLOSED, "floor")]
+    assert_trials({"kind": "impact_times", "component": "ball", "count": 3}, [(r, True, "3 impacts, expected 3")])
+
+
+# ----------------------------------------------------------------------------------------- at_impacts
+
+AT_IMPACTS = {   # id: (keys, trials: the values after the impacts, whether the check holds, a part of its detail)
+    "value": ({"value": 1.5, "tol": TOL}, [
+        ([1.5 + TOL, 1.5 - TOL, 1.5], True, f"3 impacts, max |ball.v - 1.5| = {TOL:.3e} (tol {TOL:g})"),
+        ([1.5, past(1.5 - TOL, 0.0), 1.5], False, f"max |ball.v - 1.5| = {TOL:.3e}")]),
+    "value, tol 1e-9 by default": ({"value": 0.0}, [   # a plastic impact: 1e-9 is a double, at exactly 1e-9 from 0
+        ([1e-9, -1e-9], True, "2 impacts, max |ball.v - 0| = 1.000e-09 (tol 1e-09)"),
+        ([1e-9, past(-1e-9, -INF)], False, "max |ball.v - 0| = 1.000e-09")]),
+    "value from impact 2": ({"value": 1.5, "from_impact": 2, "tol": TOL}, [
+        ([9.0, 1.5 + TOL, 1.5], True, f"2 impacts, max |ball.v - 1.5| = {TOL:.3e}"),
+        ([9.0, 1.5, past(1.5 + TOL)], False, f"2 impacts, max |ball.v - 1.5| = {TOL:.3e}")]),
+    "values": ({"values": [3.0, 1.5, 0.75], "tol": TOL}, [
+        ([3.0 - TOL, 1.5 + TOL, 0.75], True, f"3 of 3 impacts, max deviation {TOL:.3e} (tol {TOL:g})"),
+        ([3.0, 1.5, past(0.75 + TOL)], False, f"3 of 3 impacts, max deviation {TOL:.3e}"),
+        ([3.0, 1.5], False, "2 of 3 impacts, max deviation 0.000e+00"),         # one impact short
+        ([3.0, 1.5, 0.75, 9.0], True, "3 of 3 impacts, max deviation 0.000e+00")]),  # at least as many impacts
+    "values from impact 2": ({"values": [1.5, 0.75], "from_impact": 2, "tol": TOL}, [
+        ([9.0, 1.5, 0.75 + TOL], True, f"2 of 2 impacts, max deviation {TOL:.3e}"),
+        ([9.0, past(1.5 + TOL), 0.75], False, f"2 of 2 impacts, max deviation {TOL:.3e}")]),
+}
+
+
+@pytest.mark.parametrize("keys, trials", AT_IMPACTS.values(), ids=AT_IMPACTS.keys())
+def test_at_impacts_read_the_row_after_each_impact_and_hold_at_their_tolerance(keys, trials):
+    """The row before each impact holds -9, the grid rows 0: neither is read."""
+    table = {"kind": "at_impacts", "signal": "ball.v", **keys}
+    assert_trials(table, [(impacts(list(range(1, len(post) + 1)), post), passed, detail)
+                          for post, passed, detail in trials])
+
+
+def test_at_impacts_read_the_impacts_of_the_signal_s_component_or_the_one_named():
+    """The arm's impact at t = 1 is the ball's only through `component`."""
+    r = impacts([1.0, 2.0], [1.5, 0.75])
+    r.events[0] = r.events[0]._replace(component="arm")
+    assert_trials({"kind": "at_impacts", "signal": "ball.v", "value": 0.75}, [(r, True, "1 impacts")])
+    assert_trials({"kind": "at_impacts", "signal": "ball.v", "component": "arm", "value": 1.5},
+                  [(r, True, "1 impacts")])
+
+
+# --------------------------------------------------------------------------------------------- events
+
+E = EventKind
+EVENTS = [Event(0.0, "ball", E.START), Event(1.0, "ball", E.IMPACT, "floor"), Event(1.0, "ball", E.IMPACT, "wall"),
+          Event(1.5, "ball", E.CLOSED, "floor"), Event(2.0, "arm", E.IMPACT, "floor"), Event(2.0, "ctrl", E.TIME)]
+EVENT_FILTERS = [   # (keys, the number of EVENTS they select)
+    ({}, 6), ({"component": "ball"}, 4), ({"event": "impact"}, 3), ({"contact": "floor"}, 3),
+    ({"component": "ball", "event": "impact"}, 2), ({"component": "ball", "event": "impact", "contact": "floor"}, 1),
+    ({"after": 1.5}, 3), ({"after": past(1.5)}, 2), ({"before": 1.0}, 3), ({"before": past(1.0, 0.0)}, 1),
+    ({"after": 1.0, "before": 1.0}, 2),
+]
+
+
+@pytest.mark.parametrize("keys, n", EVENT_FILTERS)
+def test_events_count_what_they_select_between_min_and_max_inclusive(keys, n):
+    """min = max = n holds; max = n - 1 and min = n + 1 fail."""
+    r = trace([0.0] * 6, events=EVENTS)
+    for bounds, passed in [({"min": n, "max": n}, True), ({"max": n - 1}, False), ({"min": n + 1}, False)]:
+        shown = f"(min {bounds.get('min', 0)}, max {bounds.get('max', 'none')})"
+        assert_trials({"kind": "events", **keys, **bounds}, [(r, passed, f"{n} events {shown}")])
+
+
+# --------------------------------------------------------------------------------------- conservation
+
+C = 2.0 ** -8
+ENERGY = [4.0, 4.0, 4.0, 4.0, 4.0 - C, 4.0 + 2 * C]   # its spread 3 C relative to its first sample, 4: 3 C / 4
+
+
+@pytest.mark.parametrize("keys, row, value, holds, drift", [
+    ({}, None, None, True, 3 * C / 4),
+    ({}, 5, past(4.0 + 2 * C), False, 3 * C / 4),           # one double more
+    ({}, GRID, past(4.0 - C, 0.0), False, 3 * C / 4),       # one double less: the spread, not the rise
+    ({}, PRE, 9.0, True, 3 * C / 4),                        # the row before an event is left out
+    ({}, POST, 9.0, False, (5 + C) / 4),                    # the row after it is judged
+    ({"after": 0.5}, 0, 9.0, True, 3 * C / 4),              # the window is [after, before]
+    ({"before": 1.5}, 5, 9.0, True, C / 4),
+])
+def test_conservation_holds_at_its_rtol_and_fails_one_double_beyond(keys, row, value, holds, drift):
+    """rtol = 3 C / 4, the variation of ENERGY relative to its first sample (exact in binary)."""
+    y = ENERGY if row is None else with_row(ENERGY, row, value)
+    table = {"kind": "conservation", "signal": "ball.h", "rtol": 3 * C / 4, **keys}
+    assert_trials(table, [(trace(y), holds, f"relative variation {drift:.3e} (rtol {3 * C / 4:g})")])
+
+
+# ------------------------------------------------------------------------------------------ reference
+
+DT, TUBE = 2.0 ** -10, 2.0 ** -12     # time_tol and tol of the tube
+REF_T = np.arange(9) * 0.25
+
+
+def ramp(t):
+    """Falling: the tube's top over [t - time_tol, t + time_tol] is at its start."""
+    return 4.0 - 2.0 * np.asarray(t)
+
+
+def peak(t):
+    """0 but for a peak of 1 at t = 1.5, between the reference's samples at 1.25 and 1.75."""
+    return np.maximum(0.0, 1.0 - 4.0 * np.abs(np.asarray(t) - 1.5))
+
+
+@pytest.fixture
+def tube(tmp_path):
+    """judge(record) by a reference check of ball.h (ramp) and ball.v (peak) written next to the scenario."""
+    rows = [",".join(repr(float(x)) for x in row) for row in zip(REF_T, ramp(REF_T), peak(REF_T))]
+    (tmp_path / "ref.csv").write_text("time,ball.h,ball.v\n" + "\n".join(rows) + "\n")
+
+    def _judge(h, v, **keys):
+        table = {"kind": "reference", "file": "ref.csv", "signals": ["ball.h", "ball.v"], "tol": TUBE, "time_tol": DT,
+                 **keys}
+        return judge(table, trace(h, v, names=("ball.h", "ball.v")), tmp_path / "s.toml")
+    return _judge
+
+
+H_EDGE = 1.0 + 2 * DT + TUBE          # at t = 1.5: the ramp's top over [t - DT, t + DT], 4 - 2 (t - DT), plus tol
+TUBE_TRIALS = [   # (signal, row, value, keys, whether the check holds, the excursion shown, where it is)
+    ("ball.h", GRID, H_EDGE, {}, True, TUBE, "at ball.h, t = 1.5"),
+    ("ball.h", GRID, past(H_EDGE), {}, False, TUBE, "at ball.h, t = 1.5"),
+    ("ball.h", GRID, 2.0 - H_EDGE, {}, True, TUBE, "at ball.h, t = 1.5"),               # below: 1 - 2 DT - tol
+    ("ball.h", GRID, past(2.0 - H_EDGE, -INF), {}, False, TUBE, "at ball.h, t = 1.5"),
+    ("ball.v", GRID, 1.0 + TUBE, {}, True, TUBE, "at ball.v, t = 1.5"),   # the reference's peak sample tops the tube
+    ("ball.v", GRID, past(1.0 + TUBE), {}, False, TUBE, "at ball.v, t = 1.5"),
+    ("ball.h", POST, 2.0 + 2 * DT + TUBE, {}, True, TUBE, "at ball.h, t = 1"),
+    ("ball.h", POST, past(2.0 + 2 * DT + TUBE), {}, False, TUBE, "at ball.h, t = 1"),
+    ("ball.h", PRE, 100.0, {}, True, 0.0, None),              # the row before an event is left out
+    ("ball.h", POST, 100.0, {"after": 1.5}, True, 0.0, None),
+    ("ball.h", GRID, 100.0, {"before": past(1.5, 0.0)}, True, 0.0, None),
+]
+
+
+@pytest.mark.parametrize("signal, row, value, keys, holds, excursion, where", TUBE_TRIALS)
+def test_a_reference_holds_at_the_tube_s_edge_and_fails_one_double_beyond(tube, signal, row, value, keys, holds,
+                                                                         excursion, where):
+    """The tube at t: the reference's range over [t - time_tol, t + time_tol], widened by tol."""
+    h, v = list(ramp(TIMES)), list(peak(TIMES))
+    h, v = (with_row(h, row, value), v) if signal == "ball.h" else (h, with_row(v, row, value))
+    check = tube(h, v, **keys)
+    at = f" {where}" if where else ""
+    assert check.passed == holds and check.detail == (f"largest excursion outside the tube {excursion:.3e} "
+                                                      f"(tol {TUBE:g}, time tolerance {DT:g} s){at}"), check
+
+
+# ------------------------------------------------------------------------------------------- monotone
+
+@pytest.mark.parametrize("direction, y, worst", [
+    ("non-increasing", [3.0, 2.5, 2.0, 2.0 + TOL, 1.0, 0.0], "rise"),      # a rise of tol across the event
+    ("non-decreasing", [0.0, 0.5, 1.0, 1.0 - TOL, 2.0, 3.0], "fall"),
+])
+def test_monotone_holds_with_a_step_of_tol_against_its_direction_and_fails_one_double_beyond(direction, y, worst):
+    """Every row counts, the one before the event too: from it the signal steps by tol against the direction."""
+    beyond = with_row(y, POST, past(y[POST], y[POST] + (y[POST] - y[PRE])))
+    table = {"kind": "monotone", "signal": "ball.h", "direction": direction, "tol": TOL}
+    shown = f"largest {worst} {TOL:.6e} at the event at t = 1 s (rows 2 -> 3), tol {TOL:g}, over 6 samples"
+    assert_trials(table, [(trace(y), True, shown), (trace(beyond), False, shown)])
+
+
+# ------------------------------------------------ nothing to judge, or a signal not finite in the window
+
+NOTHING = [   # (table, record, its detail)
+    ({"kind": "bound", "signal": "ball.h", "max": 1.0, "after": 2.5}, trace([0.0] * 6), "no sample in the window"),
+    ({"kind": "conservation", "signal": "ball.h", "rtol": 1.0, "after": 2.0}, trace([1.0] * 6),
+     "fewer than two samples in the window"),
+    ({"kind": "monotone", "signal": "ball.h", "direction": "non-increasing", "tol": 1.0, "after": 2.0},
+     trace([0.0] * 6), "fewer than two samples in the window"),
+    ({"kind": "at_impacts", "signal": "ball.v", "value": 0.0}, impacts([]), "no located impact"),
+    ({"kind": "at_impacts", "signal": "ball.v", "value": 0.0, "from_impact": 3}, impacts([1, 2]), "no located impact"),
+    ({"kind": "impact_times", "component": "ball", "rule": "integers", "from_impact": 3}, impacts([1, 2]),
+     "from impact 3 on: inf"),
+    ({"kind": "impact_times", "component": "ball", "times": [1.0]}, impacts([]),
+     "max deviation inf from 1 given times"),
+    ({"kind": "impact_times", "component": "ball", "interval": 1.0}, impacts([1]), "from 1: inf"),
+    ({"kind": "bound", "signal": "ball.h", "max": 1.0}, trace(with_row([0.0] * 6, PRE, math.nan)),
+     "ball.h is not finite in the window"),    # on the row before an event too: it is in the window
+]
+
+
+@pytest.mark.parametrize("table, result, detail", NOTHING)
+def test_a_check_with_nothing_to_judge_or_a_signal_not_finite_fails(table, result, detail):
+    assert_trials(table, [(result, False, detail)])
+
+
+def test_a_reference_with_no_sample_in_its_window_fails(tube):
+    check = tube(list(ramp(TIMES)), list(peak(TIMES)), after=2.5)
+    assert not check.passed and check.detail == "no sample in the window"
