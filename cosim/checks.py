@@ -7,7 +7,9 @@ bound           ``signal`` within ``min``/``max`` (of its absolute value with ``
                 sample but the ones before an event (only between events with ``between_events``)
 impact_times    the located impacts of ``component``: their ``count``/``min_count``, from impact
                 ``from_impact`` on at integers (``rule = "integers"``), at given ``times``, or a
-                given ``interval`` apart, within ``tol``
+                given ``interval`` apart, within ``tol``; ``times`` judges the first len(times)
+                impacts from ``from_impact`` on and not those after them (an accumulation's first
+                ones): with ``count`` an extra impact fails
 at_impacts      ``signal`` on the row after each impact of ``component``: ``value`` or ``values``
                 within ``tol``
 events          the number of logged events of a ``component``/``event``/``contact``: ``min``, ``max``
@@ -125,7 +127,8 @@ def _evaluate(path, i, ch, result: Result) -> CheckResult:
     post = result.side != -1 if result.side is not None else None
     if kind == "bound":
         y = _signal(path, where, result, ch["signal"])
-        m = _window(ch, result, result.side == 0 if ch.get("between_events") else post)
+        between = result.side == 0 if ch.get("between_events") and result.side is not None else post
+        m = _window(ch, result, between)
         if not m.any():
             return CheckResult(name, False, "no sample in the window")
         y = np.abs(y[m]) if ch.get("abs", False) else y[m]

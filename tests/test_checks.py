@@ -344,3 +344,13 @@ def test_a_check_with_nothing_to_judge_or_a_signal_not_finite_fails(table, resul
 def test_a_reference_with_no_sample_in_its_window_fails(tube):
     check = tube(list(ramp(TIMES)), list(peak(TIMES)), after=2.5)
     assert not check.passed and check.detail == "no sample in the window"
+
+
+def test_between_events_on_a_record_without_event_rows_judges_every_row():
+    """A record made without the master (no side per row, hence no event rows): a bound with
+    between_events judges all its rows, as on a record whose rows are all grid points."""
+    bare = Result(["ball.h"], np.array([0.0, 1.0, 2.0]), np.array([[0.0], [1.0], [2.0]]))
+    table = {"kind": "bound", "signal": "ball.h", "max": 2.0, "between_events": True}
+    check = judge(table, bare)
+    assert check.passed and "max 2.000e+00" in check.detail and "over 3 samples" in check.detail
+    assert not judge({**table, "max": past(2.0, -INF)}, bare).passed
