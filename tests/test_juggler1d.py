@@ -34,31 +34,42 @@ def at_impacts(r, name):
     return np.array([t for t, _ in located]), r[name][[row for _, row in located]]
 
 
+def planned_impact_times(n=9, gamma0=0.05):
+    """The dead-beat plan's impact times, the same for every e: from rest the table drops away and
+    strikes the ball gamma0 below, at t_1 = sqrt(2 gamma0/g); the ball leaves with
+    sqrt(y_d'^2 + 2 g (y_d + gamma0)) and comes down through y_d at -y_d' at
+    t_2 = t_1 + (sqrt(y_d'^2 + 2 g (y_d + gamma0)) + y_d')/g; then one impact every 2 y_d'/g."""
+    t1 = np.sqrt(2 * gamma0 / G)
+    t2 = t1 + (np.sqrt(YDD ** 2 + 2 * G * (YD + gamma0)) + YDD) / G
+    return np.r_[t1, t2 + 2 * YDD / G * np.arange(n - 1)]
+
+
 @pytest.mark.parametrize("variant", list(VARIANTS))
 def test_dead_beat_after_two_impacts(variant):
+    # measured over the four variants: heights 9e-15 m, ball velocities 9e-14 m/s, table velocities
+    # 6e-14 m/s, flight times 2e-14 s, impact times 5e-14 s, the first impact 3e-17 s and 6e-17 m;
+    # the bounds are 30-100 times that
     e = VARIANTS[variant]
     sc, r = run(variant)
     t, y = at_impacts(r, "plant.y1")
     _, v1 = at_impacts(r, "plant.v1")
     _, v2 = at_impacts(r, "plant.v2")
     assert len(t) == 9
-    np.testing.assert_allclose(y[1:], YD, atol=1e-9)
-    np.testing.assert_allclose(v1[1:], YDD, atol=1e-9)
-    np.testing.assert_allclose(np.diff(t[1:]), 2 * YDD / G, atol=1e-9)
+    np.testing.assert_allclose(y[1:], YD, rtol=0, atol=3e-13)
+    np.testing.assert_allclose(v1[1:], YDD, rtol=0, atol=3e-12)
+    np.testing.assert_allclose(np.diff(t[1:]), 2 * YDD / G, rtol=0, atol=6e-13)
     m = M1 / M2
-    np.testing.assert_allclose(v2[1:], (1 - e - 2 * e * m) / (1 + e) * YDD, atol=1e-9)
+    np.testing.assert_allclose(v2[1:], (1 - e - 2 * e * m) / (1 + e) * YDD, rtol=0, atol=3e-12)
     # the first impact is the one planned from rest: gamma0 = 0.05 below, after sqrt(2 gamma0 / g)
-    assert abs(t[0] - np.sqrt(2 * 0.05 / G)) < 1e-9 and abs(y[0] + 0.05) < 1e-9
-    # no accidental impact: inside every flight the ball is strictly above the table
-    flight = np.ones_like(r.time, dtype=bool)
-    for te in t:
-        flight &= np.abs(r.time - te) > 1e-6
-    flight &= r.time > t[0]
-    assert np.min(r["plant.gap_table"][flight]) > 0.0
-    # as many impacts as planned: one plan at the start and one per impact, each landing where planned
+    assert abs(t[0] - np.sqrt(2 * 0.05 / G)) < 3e-15 and abs(y[0] + 0.05) < 3e-15
+    # no accidental impact: the impacts are the plan's, at its times, and there are no others
+    # (a gap that stays positive between the samples cannot see an impact: it is an event point)
+    np.testing.assert_allclose(t, planned_impact_times(), rtol=0, atol=1.5e-12)
+    assert r["plant.impacts"][-1] == len(t)
+    # each plan (one at the start, one per impact) lands where it was planned
     assert r["controller.plans"][-1] == len(t) + 1
     planned = r["controller.t_next"][[np.flatnonzero(r.time == x)[-1] for x in t[:-1]]]
-    np.testing.assert_allclose(planned, t[1:], atol=1e-9)
+    np.testing.assert_allclose(planned, t[1:], rtol=0, atol=5e-13)
     assert all(c.passed for c in sc.evaluate(r)), [str(c) for c in sc.evaluate(r)]
 
 
@@ -85,7 +96,7 @@ def test_dead_beat_is_lost_without_event_location_or_input_derivatives(how):
     dt0, dv0 = orbit_errors(ok)
     print(f"{how}: flight-time error {dt:.2e} s, impact-velocity error {dv:.2e} m/s "
           f"(located with derivatives: {dt0:.1e} s, {dv0:.1e} m/s)")
-    assert dt0 < 1e-9 and dv0 < 1e-9
+    assert dt0 < 5e-13 and dv0 < 3e-12            # measured 1.3e-14 s and 7.5e-14 m/s
     assert dt > 1e-5 or dv > 1e-5
 
 

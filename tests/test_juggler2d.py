@@ -148,8 +148,10 @@ def test_kangaroo_hop_scenario():
 
 def test_juggling_through_target_points():
     """scenarios/juggler2d_targets.toml: map (34) solved for theta'(k) at each impact, a cubic bar
-    motion, viability checked: the ball goes through each target point to 1e-6, with no
-    accidental impact, every planned flight viable."""
+    motion, viability checked: the ball goes through each target point (to 5e-15 m in x, 5e-13 m
+    in y, the bar's angle through it to 2e-12 rad), each impact comes when the flight before it was
+    planned to end (to 6e-15 s), and there is no impact that was not planned; bounds 30-100 times
+    these."""
     from cosim.build import ROOT
     from cosim.scenario import Scenario
     sc = Scenario(ROOT / "scenarios" / "juggler2d_targets.toml")
@@ -162,10 +164,13 @@ def test_juggling_through_target_points():
     rows = [np.flatnonzero(r.time == t)[-1] for t in impacts[1:]]
     tx = np.resize(block["targets_x"], 10)
     ty = np.resize(block["targets_y"], 10)
-    np.testing.assert_allclose(r["plant.x"][rows], tx, atol=1e-6)
-    np.testing.assert_allclose(r["plant.y"][rows], ty, atol=1e-6)
+    np.testing.assert_allclose(r["plant.x"][rows], tx, rtol=0, atol=2e-13)
+    np.testing.assert_allclose(r["plant.y"][rows], ty, rtol=0, atol=2e-11)
     # and at each impact the bar is where the plan put it: the angle through the target point
-    np.testing.assert_allclose(r["plant.theta"][rows], np.arctan(ty / tx), atol=1e-6)
+    np.testing.assert_allclose(r["plant.theta"][rows], np.arctan(ty / tx), rtol=0, atol=1e-10)
+    # planned against located: each plan (at the start and at each impact) ends at the next impact
+    planned = r["controller.t_next"][[np.flatnonzero(r.time == t)[-1] for t in impacts[:-1]]]
+    np.testing.assert_allclose(planned, impacts[1:], rtol=0, atol=5e-13)
 
 
 def test_lemma7_reduces_to_eq_23_of_the_one_dof_juggler():

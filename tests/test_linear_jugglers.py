@@ -161,8 +161,10 @@ def test_problem_1_two_ways_for_n_2():
 
 
 def test_steering_the_pair_to_targets_in_cosimulation():
-    """scenarios/backlash_steer.toml: each target (a, b) is reached to 1e-6, with as many impacts as
-    planned (one for the target ahead, two for each detour of App. C), and none else."""
+    """scenarios/backlash_steer.toml: each target (a, b) is reached (to 1.3e-13 m and 4.3e-12 m/s),
+    with as many impacts as planned (one for the target ahead, two for each detour of App. C), at
+    the times the free flights between them fix (to 1.2e-11 s), and none else; bounds 25-75 times
+    these."""
     from cosim.build import ROOT
     from cosim.scenario import Scenario
     sc = Scenario(ROOT / "scenarios" / "backlash_steer.toml")
@@ -174,10 +176,16 @@ def test_steering_the_pair_to_targets_in_cosimulation():
     params = sc.data["components"]["steer"]["parameters"]
     last_of_each = [located[0], located[2], located[4]]
     for (t, row), a, b in zip(last_of_each, params["targets_a"], params["targets_b"]):
-        assert abs(r["plant.q1"][row] - a) < 1e-6 and abs(r["plant.v1"][row] - b) < 1e-6
-    # between impacts the object never touches the robot
-    flight = r.side == 0
-    assert min(r["plant.gap_left"][flight].min(), r["plant.gap_right"][flight].min()) > 0
+        assert abs(r["plant.q1"][row] - a) < 1e-11 and abs(r["plant.v1"][row] - b) < 1e-10
+    # the object flies freely between impacts: each impact comes when its flight from the previous
+    # one's position and post-impact velocity reaches the next planned position (from the start at
+    # q1 = 0.05, v1 = 0.3); an impact that was not planned would end a flight early
+    q, v, t_prev, planned = 0.05, 0.3, 0.0, []
+    for _, row in located:
+        t_prev += (r["plant.q1"][row] - q) / v
+        planned.append(t_prev)
+        q, v = r["plant.q1"][row], r["plant.v1"][row]
+    np.testing.assert_allclose([t for t, _ in located], planned, rtol=0, atol=3e-10)
 
 
 def test_a_target_at_the_objects_own_position_is_a_detour_not_a_zero_length_flight():
@@ -294,7 +302,7 @@ def test_reachable_set_points_like_fig4(tmp_path):
 def test_plates_steer_the_puck_to_a_target_velocity_in_two_planned_impacts():
     """scenarios/plate_pusher_two_impacts.toml: plate 2 strikes at t2 = 0.5 s, plate 1 at t3 = 1 s,
     with the velocities the inverted two-impact map asks for; the puck leaves with the target
-    velocity to 1e-6 and nothing else touches it."""
+    velocity (to 8e-16 m/s; bound 3e-14) and nothing else touches it."""
     from cosim.build import ROOT
     from cosim.scenario import Scenario
     sc = Scenario(ROOT / "scenarios" / "plate_pusher_two_impacts.toml")
@@ -302,10 +310,10 @@ def test_plates_steer_the_puck_to_a_target_velocity_in_two_planned_impacts():
     checks = sc.evaluate(r)
     assert all(c.passed for c in checks), [str(c) for c in checks]
     located = r.at_events("plant", "impact")
-    np.testing.assert_allclose([t for t, _ in located], [0.5, 1.0], atol=1e-9)
+    np.testing.assert_allclose([t for t, _ in located], [0.5, 1.0], rtol=0, atol=1e-14)
     first, second = (row for _, row in located)
     assert r["plant.impulse_plate2"][first] > 0 and r["plant.impulse_plate1"][second] > 0
-    np.testing.assert_allclose([r["plant.vx"][-1], r["plant.vy"][-1]], [-0.1, 0.7], atol=1e-6)
+    np.testing.assert_allclose([r["plant.vx"][-1], r["plant.vy"][-1]], [-0.1, 0.7], rtol=0, atol=3e-14)
 
 
 @pytest.mark.parametrize("e", [0.0, 0.6, 1.0])
