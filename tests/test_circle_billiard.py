@@ -195,11 +195,14 @@ def test_accumulation_on_the_curved_gap_ends_at_the_sum_of_its_exact_flights(bil
         worst_row = max(worst_row, row_error)
         assert row_error <= 5e-15, (t_k, row_error)
     print(f"\nimpacts against the exact flights: |dt| w at most {worst_gap:.2e} m, the rows off by {worst_row:.2e}")
-    # both rows of every impact: Newton's law with e, the plastic limit at the last
+    # both rows of every impact: Newton's law with e, the plastic limit at the last, and the
+    # impulse along the inward normal -q/R that makes it, P = (1 + e) m q.v-/R (m = R = 1)
     for k, (t_k, i_k) in enumerate(impacts):
         q, v_minus = pre(i_k)
         e = E_SLIDE if k < len(impacts) - 1 else 0.0
         np.testing.assert_allclose(post(i_k), newton_impact(q, v_minus, e), rtol=0, atol=1e-15)
+        P = (1.0 + e) * (q @ v_minus)
+        assert abs(r["impulse_circle"][i_k] - P) <= 2e-15 * np.linalg.norm(v_minus), (t_k, P)   # 3.4e-16 |v-| measured
     # the tail from impact N
     t_N, i_N = impacts[-1]
     q, v_minus = pre(i_N)
