@@ -161,7 +161,7 @@ def test_accumulation_on_the_curved_gap_ends_at_the_sum_of_its_exact_flights(bil
     9.0e-6 s. The series is exact for a constant normal acceleration; on the circle the flights
     are not quite that (the gap along one is a quartic in time, its tangential velocity turns), so
     the first-order sum differs from the sum of the exact flights (Newton's law with e at each, 85
-    flights down to 1e-30 s) by O(|v| tau / R) of the tail tau = 3.2e-5 s: 2.9e-10 s measured. So
+    flights down to 1e-30 s) by O(|v| tau / R) of the tail tau = 3.2e-5 s: 3.0e-10 s measured. So
     the kernel's t_inf is checked twice: against the first-order formula to rounding, and against
     the exact accumulation point to the issue's 1e-9 s, which the curvature term exceeds 9000-fold.
     """
