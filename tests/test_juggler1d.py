@@ -55,7 +55,7 @@ def test_dead_beat_after_two_impacts(variant):
     _, v1 = at_impacts(r, "plant.v1")
     _, v2 = at_impacts(r, "plant.v2")
     assert len(t) == 9
-    np.testing.assert_allclose(y[1:], YD, rtol=0, atol=3e-13)
+    np.testing.assert_allclose(y[1:], YD, rtol=0, atol=2e-13)
     np.testing.assert_allclose(v1[1:], YDD, rtol=0, atol=3e-12)
     np.testing.assert_allclose(np.diff(t[1:]), 2 * YDD / G, rtol=0, atol=6e-13)
     m = M1 / M2
