@@ -330,7 +330,7 @@ def test_foreign_corrupted_and_truncated_states_are_refused(built, ball, twin, n
              (good[:-8], f"the serialized state has {len(good) - 8} bytes, expected {len(good)}"),
              (good[:40], f"the serialized state has 40 bytes, fewer than its header"),
              (state2, "the serialized state was saved by an FMI 2.0 FMU: this FMU is FMI 3.0"),
-             (foreign, f"the serialized state belongs to another FMU (GUID {twin.md.guid}, expected {ball.md.guid})")]
+             (foreign, f"the serialized state belongs to another FMU (instantiationToken {twin.md.guid}, expected {ball.md.guid})")]
     for data, sentence in cases:
         assert fmi3.restore(data) == ERROR
         assert fmi3.last().startswith(f"fmi3DeserializeFMUState: {sentence}"), fmi3.last()

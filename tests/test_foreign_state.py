@@ -20,6 +20,7 @@ from cosim.build import ROOT, build_model, fmu_path
 from cosim.fmu import FMU
 
 FMI_ERROR = 3            # fmi2Error and fmi3Error
+TOKEN_NAME = {2: "GUID", 3: "instantiationToken"}   # what each standard calls the build's identity
 PARAMETERS = {"e": 0.8, "h0": 1.0}
 T_SAVED, T_END, STEP = 0.3, 1.5, 0.05
 
@@ -87,7 +88,7 @@ def test_a_state_of_another_build_of_the_same_size_is_refused(fmus, other_build,
         status, said = deserialize(own, other_data, saved[0])
         assert status == FMI_ERROR, status
         assert len(said) == 1 and said[0] == (f"{fn}: the serialized state belongs to another FMU "
-                                              f"(GUID {other_token}, expected {own_token})"), said
+                                              f"({TOKEN_NAME[fmi]} {other_token}, expected {own_token})"), said
         # and goes on from the state it saved before, untouched by the refused call
         own.set_state(saved)
         assert run(own, T_SAVED, T_END) == reference

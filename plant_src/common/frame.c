@@ -434,7 +434,8 @@ FrameStatus frame_deserialize(Instance *in, const char *fn, const void *bytes, s
         return frame_fail(in, fn, "serialized state version %u is not supported (this FMU reads version %u)", h.version, STATE_VERSION);
     h.guid[sizeof h.guid - 1] = 0;
     if (strcmp(h.guid, MODEL_GUID_STR))
-        return frame_fail(in, fn, "the serialized state belongs to another FMU (GUID %s, expected %s)", h.guid, MODEL_GUID_STR);
+        return frame_fail(in, fn, "the serialized state belongs to another FMU (%s %s, expected %s)", in->version->token_name,
+                          h.guid, MODEL_GUID_STR);
     if (h.payload_size != sizeof(SavedState) || size != sizeof h + sizeof(SavedState))
         return frame_fail(in, fn, "the serialized state has %zu bytes, expected %zu", size, sizeof h + sizeof(SavedState));
     if (checksum(data + sizeof h, sizeof(SavedState)) != h.checksum)
