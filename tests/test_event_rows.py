@@ -123,10 +123,9 @@ def test_a_blocks_output_before_and_after_each_impact(fmus, fmi):
         assert list(r.side[at]) == [-1, 1]
         before, after = at
         prev = before - 1
-        assert r.side[prev] != -1
-        u_sampled = (h[prev - 1], v[prev - 1]) if r.side[prev] == 0 else (h[prev], v[prev])
+        assert r.side[prev] == 0
         assert F[before] == F[prev] and r["ball.F"][before] == F[prev]
-        worst["held"] = max(worst["held"], abs(F[prev] - push_law(r.time[prev], *u_sampled)))
+        worst["held"] = max(worst["held"], abs(F[prev] - push_law(r.time[prev], h[prev - 1], v[prev - 1])))
         if k == 0:
             v_pre = -math.sqrt(2 * GBALL * 1.0)
         else:       # the flight from the previous impact, the force held over each step
