@@ -16,5 +16,5 @@ def test_every_mutant_applies_once_and_names_existing_tests():
     assert len({m["name"] for m in mutants}) == len(mutants)
     for m in mutants:
         assert m["old"] != m["new"], m["name"]
-        missing = [t for t in m["tests"] if not (probe.ROOT / t).is_file()]
+        missing = [t for t in m["tests"] if not (probe.ROOT / t.split("::")[0]).is_file()]   # a file or a test in it
         assert missing == [], f"{m['name']}: no such test file {missing}"
