@@ -15,7 +15,8 @@ at_impacts      ``signal`` on the row after each impact of ``component``: ``valu
 events          the number of logged events of a ``component``/``event``/``contact``: ``min``, ``max``
 conservation    the relative variation of ``signal`` at most ``rtol``
 reference       ``signals`` within ``tol`` of a stored reference ``file`` (CSV) over a time
-                tolerance ``time_tol`` (a tube)
+                tolerance ``time_tol`` (a tube); a window that runs past the reference's times
+                (by more than ``time_tol``) fails
 monotone        ``signal`` ``direction = "non-increasing"`` or ``"non-decreasing"``: no step between
                 consecutive rows against the direction larger than ``tol`` (in the signal's unit);
                 every row counts, both rows of an event too, so a jump at an event is a step
@@ -218,6 +219,9 @@ def _tube(path, where, name, ch, result: Result, post) -> CheckResult:
     if not mask.any():
         return CheckResult(name, False, "no sample in the window")
     t = result.time[mask]
+    if t[0] < tr[0] - dt or t[-1] > tr[-1] + dt:   # np.interp would hold the end value: no comparison
+        return CheckResult(name, False, f"the window [{t[0]:.6g}, {t[-1]:.6g}] s runs past the reference "
+                                        f"{file.name} ([{tr[0]:.6g}, {tr[-1]:.6g}] s)")
     lo_i, hi_i = np.searchsorted(tr, t - dt), np.searchsorted(tr, t + dt, side="right")
     worst, where_worst = 0.0, None
     for sig in ch["signals"]:
