@@ -1,5 +1,6 @@
 """Shared fixtures: every FMU is built once per session (the build skips what is up to date)."""
 import math
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -7,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.build import ROOT, build_all
+from cosim.build import ROOT, build_all, build_model, fmu_path
 from cosim.fmu import FMU
 
 TEST_PLANTS = Path(__file__).parent / "plants"
@@ -18,6 +19,23 @@ def fmus() -> dict[str, Path]:
     """Model name -> .fmu path, for the product's FMUs and the test plants."""
     paths = build_all([ROOT / "plant_src", ROOT / "controllers", TEST_PLANTS], ROOT / "fmus", log=None)
     return {p.stem: p for p in paths}
+
+
+@pytest.fixture(scope="session")
+def other_ball_build(tmp_path_factory) -> dict[int, Path]:
+    """Another build of the BouncingBall, FMI version -> .fmu path: its model.toml with another
+    description, built into a temporary folder. The same model name, variables and sizes, so its
+    states have the size and layout of the product's; only its GUID / instantiationToken (hashed
+    from the spec by cosim/build.py) differs."""
+    model = tmp_path_factory.mktemp("other_build") / "bouncing_ball"
+    shutil.copytree(ROOT / "plant_src" / "bouncing_ball", model)
+    toml = model / "model.toml"
+    text = toml.read_text()
+    assert text.count('description = "Point mass bouncing') == 1
+    toml.write_text(text.replace('description = "Point mass bouncing', 'description = "Another build: point mass bouncing'))
+    out = tmp_path_factory.mktemp("other_build_fmus")
+    build_model(model, out, fmi_versions=(2, 3))
+    return {v: fmu_path(out, "BouncingBall", v) for v in (2, 3)}
 
 
 @pytest.fixture

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import ctypes
 import math
-import shutil
 
 import fmpy
 import pytest
@@ -32,15 +31,10 @@ VALUE_TOL = 5e-14    # h and v against their closed forms (v relative to V at th
 
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
-    """The BouncingBall in FMI 2.0 and 3.0, and another model of the same sizes (the ball renamed)."""
+    """The BouncingBall in FMI 2.0 and 3.0."""
     out = tmp_path_factory.mktemp("fmus")
-    twin = tmp_path_factory.mktemp("twin") / "twin_ball"
-    shutil.copytree(ROOT / "plant_src" / "bouncing_ball", twin)
-    toml = twin / "model.toml"
-    toml.write_text(toml.read_text().replace('model_name = "BouncingBall"', 'model_name = "TwinBall"'))
-    for model in (ROOT / "plant_src" / "bouncing_ball", twin):
-        build_model(model, out, fmi_versions=(2, 3))
-    paths = {(name, v): fmu_path(out, name, v) for name in ("BouncingBall", "TwinBall") for v in (2, 3)}
+    build_model(ROOT / "plant_src" / "bouncing_ball", out, fmi_versions=(2, 3))
+    paths = {("BouncingBall", v): fmu_path(out, "BouncingBall", v) for v in (2, 3)}
     for p in paths.values():
         assert p.exists(), f"{p} was not built"
     return paths
@@ -152,8 +146,9 @@ def ball(built, tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def twin(built, tmp_path_factory):
-    return Library(built["TwinBall", 3], tmp_path_factory.mktemp("twin3"))
+def other_ball(other_ball_build, tmp_path_factory):
+    """Another build of the BouncingBall (conftest): the same model and sizes, another token."""
+    return Library(other_ball_build[3], tmp_path_factory.mktemp("other3"))
 
 
 @pytest.fixture
@@ -305,7 +300,7 @@ def test_serialized_state_gives_the_run_again_bit_for_bit(new, event_mode):
     assert other.impacts() == 1 and other.run(t, 2.0) == reference
 
 
-def test_foreign_corrupted_and_truncated_states_are_refused(built, ball, twin, new):
+def test_foreign_corrupted_and_truncated_states_are_refused(built, ball, other_ball, new):
     fmi3 = new(event_mode=True, early_return=True)
     assert fmi3.init() == OK and fmi3("fmi3EnterStepMode") == OK
     fmi3.run(0.0, 0.3)
@@ -320,9 +315,9 @@ def test_foreign_corrupted_and_truncated_states_are_refused(built, ball, twin, n
             fmi2.deserialize(good, 0.3)
     finally:
         fmi2.close()
-    twin_ball = new(twin)
-    assert twin_ball.init() == OK
-    foreign = twin_ball.save()
+    foreign_ball = new(other_ball)
+    assert foreign_ball.init() == OK
+    foreign = foreign_ball.save()
     assert len(foreign) == len(good)
     flipped = bytearray(good)
     flipped[len(good) // 2] ^= 0x01
@@ -330,7 +325,7 @@ def test_foreign_corrupted_and_truncated_states_are_refused(built, ball, twin, n
              (good[:-8], f"the serialized state has {len(good) - 8} bytes, expected {len(good)}"),
              (good[:40], f"the serialized state has 40 bytes, fewer than its header"),
              (state2, "the serialized state was saved by an FMI 2.0 FMU: this FMU is FMI 3.0"),
-             (foreign, f"the serialized state belongs to another FMU (instantiationToken {twin.md.guid}, expected {ball.md.guid})")]
+             (foreign, f"the serialized state belongs to another FMU (instantiationToken {other_ball.md.guid}, expected {ball.md.guid})")]
     for data, sentence in cases:
         assert fmi3.restore(data) == ERROR
         assert fmi3.last().startswith(f"fmi3DeserializeFMUState: {sentence}"), fmi3.last()
