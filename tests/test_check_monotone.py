@@ -1,7 +1,7 @@
 """The `monotone` check: a bouncing ball against its closed form (the fall h = h0 - g t^2/2, the
-impact at t1 = sqrt(2 h0 / g), Newton's law v+ = -e v-, the next impact at t1 (1 + 2e)), the
-check's bound on hand-made records (a step of exactly tol holds, the next float above fails),
-its window, and the one-line errors of a bad check table."""
+impact at t1 = sqrt(2 h0 / g), Newton's law v+ = -e v-, the next impact at t1 (1 + 2e)), its
+window, and the one-line errors of a bad check table. Its bound on hand-made records (a step of
+exactly tol holds, the next double beyond fails) is in tests/test_checks.py with the other kinds'."""
 import json
 import math
 import re
@@ -9,7 +9,6 @@ import re
 import numpy as np
 import pytest
 
-from cosim.master import Result
 from cosim.scenario import ScenarioError
 from conftest import ball_scenario, cli, write_scenario
 
@@ -79,40 +78,6 @@ def test_a_window_between_impacts_is_non_increasing(tmp_path, fmus):
     sc = write_scenario(tmp_path, BALL + monotone("ball.v", "non-increasing", 0.0, after=0.46, before=0.90))
     (check,) = sc.evaluate(sc.run())
     assert check.passed and "over 45 samples" in check.detail, check.detail
-
-
-def record(y, times=(0.0, 1.0, 1.0, 2.0), side=(0, -1, 1, 0)):
-    """A hand-made record of ball.h (rows 1 and 2 are the two rows of an event at t = 1)."""
-    return Result(["ball.h"], np.array(times), np.array(y, dtype=float)[:, None], side=np.array(side))
-
-
-@pytest.mark.parametrize("tol", [0.25, 0.1, 3e-7, 0.0])
-@pytest.mark.parametrize("direction, sign", [("non-increasing", 1.0), ("non-decreasing", -1.0)])
-def test_a_step_of_exactly_tol_holds_and_the_next_float_above_fails(tmp_path, fmus, tol, direction, sign):
-    """A step of exactly tol against the direction (0 -> +-tol, exact in floating point) at an event
-    holds; tol (1 + 1e-9) and the next float above tol fail, naming the event's rows."""
-    sc = write_scenario(tmp_path, BALL + monotone("ball.h", direction, tol))
-    for step, passed in [(tol, True), (tol * (1 + 1e-9) + 5e-324, False), (np.nextafter(tol, np.inf), False)]:
-        (check,) = sc.evaluate(record([0.0, 0.0, sign * step, sign * step]))
-        assert check.passed == passed, (step, check.detail)
-        if not passed:
-            assert worst_step(check.detail, direction) == (f"{step:.6e}", 1, 2), check.detail
-            assert "at the event at t = 1 s" in check.detail
-
-
-def test_steps_along_the_direction_hold_with_tol_zero(tmp_path, fmus):
-    sc = write_scenario(tmp_path, BALL + monotone("ball.h", "non-increasing", 0.0))
-    (check,) = sc.evaluate(record([3.0, 1.0, -2.0, -2.0]))
-    assert check.passed and "is non-increasing over 4 samples" in check.detail, check.detail
-    (check,) = sc.evaluate(record([3.0, 1.0, -2.0, -1.0]))
-    assert not check.passed and worst_step(check.detail, "non-increasing") == (f"{1.0:.6e}", 2, 3), check.detail
-    assert "from t = 1 s to t = 2 s" in check.detail
-
-
-def test_a_window_of_one_sample_fails(tmp_path, fmus):
-    sc = write_scenario(tmp_path, BALL + monotone("ball.h", "non-increasing", 0.0, after=1.5))
-    (check,) = sc.evaluate(record([0.0, 1.0, 2.0, 3.0]))
-    assert not check.passed and "fewer than two samples" in check.detail
 
 
 BAD = [

@@ -94,7 +94,7 @@ def test_a_bound_holds_at_its_bound_and_fails_one_double_beyond(keys, other, at,
                           for y, passed in [(at, True), (beyond, False)]])
 
 
-# (keys, the row of a value 3 above a max of 2, whether the check holds, the samples judged)
+# (keys, the row of a value of 3, above a max of 2, whether the check holds, the samples judged)
 BOUND_ROWS = [
     ({}, PRE, True, 5),                           # the row before an event is left out
     ({}, POST, False, 5),                         # the row after it is judged
@@ -132,7 +132,12 @@ IMPACT_TIMES = {   # id: (keys, trials: impact times, whether the check holds, a
     "times": ({"times": [0.5, 1.25, 2.0], "tol": TOL}, [
         ([0.5 + TOL, 1.25 - TOL, 2.0], True, f"max deviation {TOL:.3e} from 3 given times (tol {TOL:g})"),
         ([0.5, past(1.25 - TOL, 0.0), 2.0], False, f"max deviation {TOL:.3e}"),
-        ([0.5, 1.25], False, "2 impacts, max deviation 0.000e+00 from 3 given times")]),   # one impact short
+        ([0.5, 1.25], False, "2 impacts, max deviation 0.000e+00 from 3 given times"),   # one impact short
+        # the impacts after the given ones are not judged (an accumulation's; `count` would see them)
+        ([0.5 + TOL, 1.25 - TOL, 2.0, 2.5], True, f"4 impacts, max deviation {TOL:.3e} from 3 given times")]),
+    "times, tol 1e-9 by default": ({"times": [1.0]}, [
+        ([1.0 + 2.0 ** -30], True, "max deviation 9.313e-10 from 1 given times (tol 1e-09)"),
+        ([1.0 + 2.0 ** -29], False, "max deviation 1.863e-09 from 1 given times (tol 1e-09)")]),
     "times from impact 2": ({"times": [1.25, 2.0], "from_impact": 2, "tol": TOL}, [
         ([0.5, 1.25 + TOL, 2.0], True, f"max deviation {TOL:.3e} from 2 given times"),
         ([0.5, 1.25, past(2.0 + TOL)], False, f"max deviation {TOL:.3e}")]),
@@ -257,7 +262,7 @@ def ramp(t):
 
 
 def peak(t):
-    """0 but for a peak of 1 at t = 1.5, between the reference's samples at 1.25 and 1.75."""
+    """1 at the reference's sample t = 1.5, 0 at its neighbours: only that sample tops the tube there."""
     return np.maximum(0.0, 1.0 - 4.0 * np.abs(np.asarray(t) - 1.5))
 
 
@@ -268,8 +273,10 @@ def tube(tmp_path):
     (tmp_path / "ref.csv").write_text("time,ball.h,ball.v\n" + "\n".join(rows) + "\n")
 
     def _judge(h, v, **keys):
+        """keys over the table's; time_tol=None leaves it out (its default)."""
         table = {"kind": "reference", "file": "ref.csv", "signals": ["ball.h", "ball.v"], "tol": TUBE, "time_tol": DT,
                  **keys}
+        table = {k: x for k, x in table.items() if x is not None}
         return judge(table, trace(h, v, names=("ball.h", "ball.v")), tmp_path / "s.toml")
     return _judge
 
@@ -304,16 +311,35 @@ def test_a_reference_holds_at_the_tube_s_edge_and_fails_one_double_beyond(tube, 
 
 # ------------------------------------------------------------------------------------------- monotone
 
-@pytest.mark.parametrize("direction, y, worst", [
-    ("non-increasing", [3.0, 2.5, 2.0, 2.0 + TOL, 1.0, 0.0], "rise"),      # a rise of tol across the event
-    ("non-decreasing", [0.0, 0.5, 1.0, 1.0 - TOL, 2.0, 3.0], "fall"),
-])
-def test_monotone_holds_with_a_step_of_tol_against_its_direction_and_fails_one_double_beyond(direction, y, worst):
-    """Every row counts, the one before the event too: from it the signal steps by tol against the direction."""
-    beyond = with_row(y, POST, past(y[POST], y[POST] + (y[POST] - y[PRE])))
-    table = {"kind": "monotone", "signal": "ball.h", "direction": direction, "tol": TOL}
-    shown = f"largest {worst} {TOL:.6e} at the event at t = 1 s (rows 2 -> 3), tol {TOL:g}, over 6 samples"
-    assert_trials(table, [(trace(y), True, shown), (trace(beyond), False, shown)])
+MONOTONE = [("non-increasing", 1.0, "rise"), ("non-decreasing", -1.0, "fall")]   # (direction, sign, a step against it)
+
+
+@pytest.mark.parametrize("tol", [TOL, 0.1, 3e-7, 0.0])
+@pytest.mark.parametrize("direction, sign, worst", MONOTONE)
+def test_monotone_holds_with_a_step_of_tol_against_its_direction_and_fails_one_double_beyond(direction, sign,
+                                                                                            worst, tol):
+    """Every row counts, the one before the event too: from it the signal steps by tol against the
+    direction (0 -> sign tol, exact), the other steps along it; the next double beyond fails, naming
+    the event's rows. With tol = 0 the signal is monotone, and the smallest double against it fails."""
+    y = [sign * v for v in (3.0, 2.0, 0.0, tol, -1.0, -2.0)]
+    beyond = with_row(y, POST, sign * past(tol))
+    table = {"kind": "monotone", "signal": "ball.h", "direction": direction, "tol": tol}
+    shown = lambda step: (f"largest {worst} {step:.6e} at the event at t = 1 s (rows {PRE} -> {POST}), tol {tol:g}, "
+                          f"over 6 samples")
+    holding = shown(tol) if tol > 0 else f"ball.h is {direction} over 6 samples"
+    assert_trials(table, [(trace(y), True, holding), (trace(beyond), False, shown(past(tol)))])
+
+
+@pytest.mark.parametrize("direction, sign, worst", MONOTONE)
+def test_monotone_steps_along_the_direction_hold_and_the_largest_step_against_it_is_named(direction, sign, worst):
+    """tol = 0: large steps along the direction (the event's jump too) hold; of two steps against it
+    between grid points, the larger (1, from t = 1 to 1.5, rows 3 -> 4) is named, not the other (0.5)."""
+    table = {"kind": "monotone", "signal": "ball.h", "direction": direction, "tol": 0.0}
+    along = [sign * v for v in (3.0, 2.0, 1.0, -2.0, -2.0, -2.0)]
+    against = [sign * v for v in (3.0, 2.0, 1.0, -2.0, -1.0, -0.5)]
+    assert_trials(table, [(trace(along), True, f"ball.h is {direction} over 6 samples"),
+                          (trace(against), False, f"largest {worst} {1.0:.6e} from t = 1 s to t = 1.5 s "
+                                                  f"(rows {POST} -> {GRID}), tol 0, over 6 samples")])
 
 
 # ------------------------------------------------ nothing to judge, or a signal not finite in the window
@@ -339,6 +365,16 @@ NOTHING = [   # (table, record, its detail)
 @pytest.mark.parametrize("table, result, detail", NOTHING)
 def test_a_check_with_nothing_to_judge_or_a_signal_not_finite_fails(table, result, detail):
     assert_trials(table, [(result, False, detail)])
+
+
+def test_a_reference_s_time_tolerance_is_1e_6_s_by_default(tube):
+    """Without time_tol the tube at t = 1.5 tops at the ramp's 4 - 2 (1.5 - 1e-6), plus tol: a value
+    1e-12 inside holds, 1e-12 outside fails (with a time tolerance of 1e-3 s both would hold)."""
+    edge = 1.0 + 2 * 1e-6 + TUBE
+    for value, holds in [(edge - 1e-12, True), (edge + 1e-12, False)]:
+        check = tube(with_row(list(ramp(TIMES)), GRID, value), list(peak(TIMES)), time_tol=None)
+        assert check.passed == holds and f"(tol {TUBE:g}, time tolerance 1e-06 s) at ball.h, t = 1.5" in check.detail, \
+            check
 
 
 def test_a_reference_with_no_sample_in_its_window_fails(tube):
