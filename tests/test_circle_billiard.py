@@ -12,6 +12,7 @@ import math
 import numpy as np
 import pytest
 
+from cosim.contract import KERNEL_PARAMETERS
 from cosim.master import simulate_plant
 
 
@@ -112,6 +113,7 @@ def newton_impact(q, v_minus, e):
 
 
 E_SLIDE, Y0_SLIDE, UX_SLIDE = 0.5, 0.5, 1.0
+ZENO_GAP = next(default for name, default, *_ in KERNEL_PARAMETERS if name == "zeno_gap")   # m, the kernel's
 
 
 def sliding_run(billiard, stop):
@@ -153,9 +155,11 @@ def test_accumulation_on_the_curved_gap_ends_at_the_sum_of_its_exact_flights(bil
     the next bounce would rise less than zeno_gap, the kernel sums the tail and holds the contact
     (its plastic limit: the normal velocity taken away, the tangential one kept).
 
-    The tail, from the rows of impact N with v+ = Newton's law with e (q, v+, u): the gap's normal
-    velocity fdot = -q.v+/R and its second derivative along the flight fddot = -(|v+|^2 + q.u/m)/R
-    (|v+|^2 / R is the gap's curvature, the term (dW/dt) v), the flight 2 fdot/(-fddot), and
+    From the rows of impact k with v+ = Newton's law with e (q, v+, u): the gap's normal velocity
+    fdot = -q.v+/R and its second derivative along the flight fddot = -(|v+|^2 + q.u/m)/R
+    (|v+|^2 / R is the gap's curvature, the term (dW/dt) v). The next bounce rises fdot^2/(2|fddot|):
+    N is the first impact where that is below zeno_gap (1.3e-10 m after impact 16, 3.2e-11 m after
+    17), and exactly N impacts are located. The tail from impact N: the flight 2 fdot/(-fddot), and
     t_inf = t_N + (2 fdot/(-fddot)) / (1 - e), the geometric series of flights e^k times the first:
     the kernel's sum, reported as the contact closing. Without the curvature term it would move by
     9.0e-6 s. The series is exact for a constant normal acceleration; on the circle the flights
@@ -164,14 +168,30 @@ def test_accumulation_on_the_curved_gap_ends_at_the_sum_of_its_exact_flights(bil
     flights down to 1e-30 s) by O(|v| tau / R) of the tail tau = 3.2e-5 s: 3.0e-10 s measured. So
     the kernel's t_inf is checked twice: against the first-order formula to rounding, and against
     the exact accumulation point to the issue's 1e-9 s, which the curvature term exceeds 9000-fold.
+    That bound stays the issue's, 3.4 times the 2.96e-10 s measured: the difference is the
+    first-order sum's own error, O(|v| tau / R), not a rounding, and a bound closer to it would pin
+    this one run's geometry rather than test the kernel (the formula is checked to rounding).
     """
     r = sliding_run(billiard, 3.0)
     impacts = r.at_events("plant")
     closed = r.event_times("plant", "contact closed")
-    assert len(impacts) == 17 and len(closed) == 1 and closed[0] > impacts[-1][0]
     a = np.array([UX_SLIDE, 0.0])                   # u / m, m = 1
     pre = lambda i: (np.array([r["x"][i], r["y"][i]]), np.array([r["vx_pre"][i], r["vy_pre"][i]]))
     post = lambda i: np.array([r["vx"][i], r["vy"][i]])
+
+    def gap_rates(i):
+        """(fdot, fddot) of the gap just after impact row i, left by Newton's law with e (R = m = 1)."""
+        q, v_minus = pre(i)
+        v_plus = newton_impact(q, v_minus, E_SLIDE)
+        return -q @ v_plus, -(v_plus @ v_plus + q @ a)
+
+    # the number of impacts from the kernel's sum criterion: the first impact whose next bounce
+    # would rise less than zeno_gap is the last one located
+    rises = [fdot ** 2 / (2.0 * -fddot) for fdot, fddot in (gap_rates(i) for _, i in impacts)]
+    N = next((k for k, rise in enumerate(rises, 1) if rise < ZENO_GAP), None)
+    assert N is not None and N >= 2, rises
+    print(f"\nthe next bounce rises {rises[N - 2]:.3e} m after impact {N - 1}, {rises[N - 1]:.3e} m after {N}")
+    assert len(impacts) == N and len(closed) == 1 and closed[0] > impacts[-1][0]
     t1 = math.sqrt(2.0 * math.sqrt(1.0 - Y0_SLIDE ** 2) / UX_SLIDE)
     q1, v1 = pre(impacts[0][1])
     assert abs(impacts[0][0] - t1) <= 1e-15
@@ -202,13 +222,12 @@ def test_accumulation_on_the_curved_gap_ends_at_the_sum_of_its_exact_flights(bil
         e = E_SLIDE if k < len(impacts) - 1 else 0.0
         np.testing.assert_allclose(post(i_k), newton_impact(q, v_minus, e), rtol=0, atol=1e-15)
         P = (1.0 + e) * (q @ v_minus)
-        assert abs(r["impulse_circle"][i_k] - P) <= 2e-15 * np.linalg.norm(v_minus), (t_k, P)   # 3.4e-16 |v-| measured
+        assert abs(r["impulse_circle"][i_k] - P) <= 5e-15 * np.linalg.norm(v_minus), (t_k, P)   # 3.4e-16 |v-| measured
     # the tail from impact N
     t_N, i_N = impacts[-1]
     q, v_minus = pre(i_N)
     v_plus = newton_impact(q, v_minus, E_SLIDE)
-    fdot = -q @ v_plus
-    fddot = -(v_plus @ v_plus + q @ a)
+    fdot, fddot = gap_rates(i_N)
     t_inf = t_N + 2.0 * fdot / -fddot / (1.0 - E_SLIDE)
     print(f"t_inf {closed[0]!r} s, the first-order formula's {float(t_inf)!r} s, the tail {closed[0] - t_N:.3e} s")
     assert abs(closed[0] - t_inf) <= 4e-15

@@ -14,6 +14,7 @@ b_j = -g_j, with the closed form of `bounces`.
 """
 import numpy as np
 
+from conftest import ball_impact_time
 from cosim.master import simulate_plant
 from test_kernel import N, probe_parameters
 
@@ -33,16 +34,18 @@ STOP = 1.45
 
 
 def bounces(h, w0, g, e, stop):
-    """The impacts of a ball dropped at height h with upward velocity w0 under g, restitution e:
-    it strikes at t_1 = (w0 + V) / g at speed V = sqrt(w0^2 + 2 g h), then every 2 e^k V / g, arriving
-    at -e^(k-1) V, leaving at e^k V. Returns the impact times up to `stop` and the speeds V e^(k-1)."""
-    V = np.sqrt(w0 ** 2 + 2.0 * g * h)
-    times, k = [(w0 + V) / g], 1
-    assert stop < times[0] + 2.0 * e * V / (g * (1.0 - e)), "the impacts accumulate before stop"
-    while times[-1] + 2.0 * e ** k * V / g <= stop:
-        times.append(times[-1] + 2.0 * e ** k * V / g)
-        k += 1
-    return np.array(times), V * e ** np.arange(len(times))
+    """The impacts of a ball at height h with upward velocity w0 under g, restitution e: the ball of
+    ball_impact_time dropped from its apex h_a = h + w0^2 / (2 g) at t = w0 / g. Returns the impact
+    times up to `stop` (the first one whatever `stop`) and the speeds sqrt(2 g h_a) e^(k-1) they
+    arrive at."""
+    h_apex, t_apex = h + w0 ** 2 / (2.0 * g), w0 / g
+    impact = lambda k: t_apex + ball_impact_time(k, e, h_apex, g)
+    assert stop < impact(np.inf), "the impacts accumulate before stop"
+    n = 1
+    while impact(n + 1) <= stop:
+        n += 1
+    k = np.arange(1, n + 1)
+    return impact(k), np.sqrt(2.0 * g * h_apex) * e ** (k - 1)
 
 
 def gap_state(t, h, w0, g, e, after):
@@ -67,7 +70,7 @@ def test_each_contact_is_struck_with_its_own_restitution(open_fmu):
     M = np.diag(masses)
     W = S @ Q @ np.diag(np.sqrt(masses))
     D = W @ np.linalg.inv(M) @ W.T
-    np.testing.assert_allclose(D, S @ S, atol=1e-14)       # orthogonal contacts
+    np.testing.assert_allclose(D, S @ S, atol=1e-14)       # a guard of the construction: orthogonal contacts
     F = M @ np.linalg.solve(W, -G)
     params = probe_parameters(M, W, H0, E, np.zeros(N), np.linalg.solve(W, W0))
     params.update({f"F{i + 1}": F[i] for i in range(N)})
@@ -86,7 +89,8 @@ def test_each_contact_is_struck_with_its_own_restitution(open_fmu):
         located = np.array(sorted(t for t, js in struck.items() if j in js))
         times, speeds = expected[j]
         assert len(located) == len(times) >= 3, (j, located, times)
-        # not summed: each leaves its last impact at e^k V, rising far above zeno_gap = 1e-10 m
+        # a guard of the construction, not summed: each leaves its last impact at e^k V, rising
+        # far above zeno_gap = 1e-10 m
         assert (E[j] * speeds[-1]) ** 2 / (2.0 * G[j]) > 1e5 * 1e-10
         worst_time = max(worst_time, np.abs(located - times).max())
         np.testing.assert_allclose(located, times, rtol=0, atol=1e-13)
