@@ -333,13 +333,13 @@ def test_monotone_holds_with_a_step_of_tol_against_its_direction_and_fails_one_d
 @pytest.mark.parametrize("direction, sign, worst", MONOTONE)
 def test_monotone_steps_along_the_direction_hold_and_the_largest_step_against_it_is_named(direction, sign, worst):
     """tol = 0: large steps along the direction (the event's jump too) hold; of two steps against it
-    between grid points, the larger (1, from t = 1 to 1.5, rows 3 -> 4) is named, not the other (0.5)."""
+    between grid points, the larger (1, from t = 1.5 to 2, rows 4 -> 5) is named, not the first (0.5)."""
     table = {"kind": "monotone", "signal": "ball.h", "direction": direction, "tol": 0.0}
     along = [sign * v for v in (3.0, 2.0, 1.0, -2.0, -2.0, -2.0)]
-    against = [sign * v for v in (3.0, 2.0, 1.0, -2.0, -1.0, -0.5)]
+    against = [sign * v for v in (3.0, 2.0, 1.0, -2.0, -1.5, -0.5)]
     assert_trials(table, [(trace(along), True, f"ball.h is {direction} over 6 samples"),
-                          (trace(against), False, f"largest {worst} {1.0:.6e} from t = 1 s to t = 1.5 s "
-                                                  f"(rows {POST} -> {GRID}), tol 0, over 6 samples")])
+                          (trace(against), False, f"largest {worst} {1.0:.6e} from t = 1.5 s to t = 2 s "
+                                                  f"(rows {GRID} -> {GRID + 1}), tol 0, over 6 samples")])
 
 
 # ------------------------------------------------ nothing to judge, or a signal not finite in the window
