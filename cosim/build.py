@@ -213,6 +213,10 @@ def generate_header(spec: Spec, guid: str) -> str:
                   "", "#endif", ""]
         return "\n".join(lines)
     lines += ["", f"#define HAS_PLANT_OUTPUTS {1 if spec.plant_outputs else 0}",
+              f"#define N_PLANT_OUTPUTS {len(spec.plant_outputs)}",
+              "/* the plant's own outputs and their values with the pre-impact velocities (<y>_pre) */",
+              "extern const int IDX_Y[N_PLANT_OUTPUTS > 0 ? N_PLANT_OUTPUTS : 1];",
+              "extern const int IDX_YPRE[N_PLANT_OUTPUTS > 0 ? N_PLANT_OUTPUTS : 1];",
               f"#define HAS_PLANT_CHECK {1 if spec.plant_check else 0}"]
     lines += ["", '#define START_VALUE_NAMES "' + ", ".join(c["q"] + "0, " + c["v"] + "0" for c in spec.coordinates) + '"',
               ""]
@@ -274,7 +278,10 @@ def generate_tables(spec: Spec, guid: str) -> str:
         f"const int IDX_V[NQ] = {idx([x['v'] for x in c])};",
         f"const int IDX_Q0[NQ] = {idx([x['q'] + '0' for x in c])};",
         f"const int IDX_V0[NQ] = {idx([x['v'] + '0' for x in c])};",
-        f"const int IDX_VPRE[NQ] = {idx([x['v'] + '_pre' for x in c])};",
+        f"const int IDX_VPRE[NQ] = {idx([x['v'] + contract.PRE_SUFFIX for x in c])};",
+        f"const int IDX_Y[N_PLANT_OUTPUTS > 0 ? N_PLANT_OUTPUTS : 1] = {idx(spec.plant_outputs)};",
+        f"const int IDX_YPRE[N_PLANT_OUTPUTS > 0 ? N_PLANT_OUTPUTS : 1] = "
+        f"{idx([y + contract.PRE_SUFFIX for y in spec.plant_outputs])};",
         f"const int IDX_GAP[NC] = {idx([x['gap'] for x in k])};",
         f"const int IDX_LAMBDA[NC] = {idx([x['lambda'] for x in k])};",
         f"const int IDX_IMPULSE[NC] = {idx([x['impulse'] for x in k])};",

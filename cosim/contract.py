@@ -28,9 +28,12 @@ merged. A step the master does not cut at its events (a fixed grid, or an accumu
 over) reports its first and last event instants exactly, and counts the events between them.
 
 The pre-event convention (FMI 2.0): at an impact the kernel keeps the velocities just before it in
-the outputs ``<v>_pre`` (:data:`PRE_SUFFIX`); the component reads them for the row before the event
-(:meth:`cosim.components.Component.pre_reader`). In FMI 3.0 the row before the event is every
-output read before Event Mode.
+the outputs ``<v>_pre`` (:data:`PRE_SUFFIX`), and gives each of the plant's own outputs (functions of
+q and v: an end effector's velocity, an energy) a ``<y>_pre`` with those velocities; the component
+reads them for the row before the event (:meth:`cosim.components.Component.pre_reader`). The
+kernel's contact outputs (forces, closed flags, the impact counter) have no pre-event value: on that
+row they show the post-event ones. In FMI 3.0 the row before the event is every output read before
+Event Mode.
 """
 from __future__ import annotations
 

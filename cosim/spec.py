@@ -80,7 +80,7 @@ class Spec:
     experiment: dict
     coordinates: list[dict]
     contacts: list[dict]
-    plant_outputs: int = 0       # the plant's own [[outputs]]: model.c defines plant_outputs()
+    plant_outputs: tuple[str, ...] = ()   # the names of the plant's own [[outputs]]: model.c defines plant_outputs()
     plant_check: bool = False    # check = true: model.c defines plant_check()
     variables: list[Variable] = field(default_factory=list)
 
@@ -238,7 +238,8 @@ def load_spec(path: str | Path) -> Spec:
         raise SpecError(f"{path}: a controller has no [[coordinates]] or [[contacts]] (they belong to plants)")
     spec = Spec(path=path, model_name=model_name, description=data.get("description", ""), kind=kind,
                 experiment=experiment, coordinates=coords, contacts=contacts,
-                plant_outputs=len(data.get("outputs", [])), plant_check=bool(data.get("check", False)))
+                plant_outputs=tuple(o.get("name", "") for o in data.get("outputs", []) if isinstance(o, dict)),
+                plant_check=bool(data.get("check", False)))
     variables: list[Variable] = []
     if direct:
         for i, p in enumerate(data.get("parameters", [])):
@@ -305,8 +306,13 @@ def load_spec(path: str | Path) -> Spec:
         out(c["closed"], f"contact {text} closed (persistent contact)", type="Boolean", variability="discrete")
     for o in (*STEP_OUTPUTS, *contact_mask_outputs()):
         out(o.name, o.description, o.unit, type=o.type, variability="discrete")
-    for i, o in enumerate(data.get("outputs", [])):
-        variables.append(_user_variable(o, "output", f"outputs[{i}]", path))
+    plant_outputs = [_user_variable(o, "output", f"outputs[{i}]", path) for i, o in enumerate(data.get("outputs", []))]
+    variables += plant_outputs
+    # the pre-event convention for the plant's outputs, functions of q and v: their values with the
+    # velocities just before the last impact (last, so that no other variable's reference moves)
+    for o in plant_outputs:
+        out(o.name + PRE_SUFFIX, f"{o.name} with the velocities just before the last impact (the value before "
+                                 f"it at the impact's instant)", o.unit)
     return _number(spec, variables, path)
 
 

@@ -406,6 +406,12 @@ void model_outputs(FmuState *s) {
     }
 #if HAS_PLANT_OUTPUTS
     plant_outputs(s->r, m->q, m->v);
+    /* and with the velocities before the last impact: what an FMI 2.0 importer records before it
+     * (plant_outputs reads its parameters from r, so it writes into a copy) */
+    double pre[ALLOC(NR)];
+    memcpy(pre, s->r, sizeof pre);
+    plant_outputs(pre, m->q, m->v_pre);
+    for (int i = 0; i < N_PLANT_OUTPUTS; i++) s->r[IDX_YPRE[i]] = pre[IDX_Y[i]];
 #endif
 }
 
