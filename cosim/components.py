@@ -107,6 +107,12 @@ class Component(abc.ABC):
         end of the last step (the current values where it had none there)."""
         return self.reader(names)
 
+    def held_until_events(self, names: list[str]) -> list[int]:
+        """The positions in `names` of the variables that :meth:`pre_reader` cannot read just before
+        an event and that hold, up to it, the value of the previous sample: discrete ones, which
+        change only at events. None here."""
+        return []
+
     def step_on(self, t: float, h: float) -> StepReport:
         """A step on from an event the master does not stop at (one that :attr:`returns_early`
         returned at): as step, but pre_reader keeps the values before that event unless this step
@@ -176,6 +182,7 @@ class FMUComponent(Component):
         self._feedthrough = _fmu_feedthrough(md)
         self._vr = {v.name: v.valueReference for v in md.modelVariables}
         self._types = dict(fmu.types)
+        self._discrete = {v.name for v in md.modelVariables if v.causality == "output" and v.variability == "discrete"}
         self._readers: dict[tuple, Callable] = {}
         # the FMI functions as ctypes objects of our own, without argtypes: arguments made once
         # (c_void_p, c_size_t, arrays) pass without conversion, at a third of the cost per call
@@ -286,6 +293,12 @@ class FMUComponent(Component):
             else:
                 self._readers[key] = self._direct_reader(names)
         return self._readers[key]
+
+    def held_until_events(self, names: list[str]) -> list[int]:
+        """An FMI 2.0 FMU's discrete outputs without a pre-event value (``<y>_pre``): it steps
+        through its events, so what is read at an event point is after them (its impact counter,
+        closed flags, impulses)."""
+        return [i for i, n in enumerate(names) if n in self._discrete and n + contract.PRE_SUFFIX not in self.outputs]
 
     def pre_reader(self, names: list[str]):
         """Our plant's pre-impact velocities ``<v>_pre`` (cosim.contract.PRE_SUFFIX) in place of
@@ -538,6 +551,10 @@ class FMI3Component(FMUComponent):
             if set_float64(comp, vrs, size, values, size) > 1:
                 raise self._failed("fmi3SetFloat64")
         return write
+
+    def held_until_events(self, names: list[str]) -> list[int]:
+        """None in event mode (every value is read before the event); without it, as an FMI 2.0 FMU."""
+        return super().held_until_events(names) if not self.fmu.event_mode_used else []
 
     def pre_reader(self, names: list[str]):
         """In event mode, the values taken just before fmi3EnterEventMode when the last step ended

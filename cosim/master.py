@@ -160,6 +160,7 @@ class _Recorder:
     read: object
     read_pre: object       # the same, just before the events at this point
     held: bool             # a block: before an event, its record is what it held since the last sample
+    held_until_events: list[int]   # columns that read_pre cannot give: the previous sample's (discrete)
 
 
 class Master:
@@ -251,7 +252,8 @@ class Master:
         recorders, start = [], 0
         for comp, (names, pos) in groups.items():
             c = self.components[comp]
-            recorders.append(_Recorder(c, pos, start, start + len(pos), c.reader(names), c.pre_reader(names), c.held_outputs))
+            recorders.append(_Recorder(c, pos, start, start + len(pos), c.reader(names), c.pre_reader(names), c.held_outputs,
+                                       [start + k for k in c.held_until_events(names)]))
             start += len(pos)
         return recorders
 
@@ -316,14 +318,19 @@ class Master:
     def _row(self, struck: set[str] = frozenset(), previous: list[float] | None = None) -> list[float]:
         """The recorded signals now, in the recorders' order (run() puts the columns in the
         record's order at the end). For the sample before an event (`previous` given): a component
-        with an event at this point shows what it had just before it, and a block what it held since
-        the previous sample, which is what acted up to the event."""
+        with an event at this point shows what it had just before it (its discrete variables that it
+        cannot read before the event: the previous sample's, as they change only at events), and a
+        block what it held since the previous sample, which is what acted up to the event."""
         row = []
         for rec in self._recorders:
             if previous is not None and rec.held:
                 row += previous[rec.start:rec.stop]
+            elif rec.component.name in struck:
+                row += rec.read_pre()
+                for k in rec.held_until_events:
+                    row[k] = previous[k]
             else:
-                row += (rec.read_pre if rec.component.name in struck else rec.read)()
+                row += rec.read()
         return row
 
     def _sample(self, t: float, mark: int, row: list[float] | None = None) -> None:

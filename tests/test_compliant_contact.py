@@ -146,10 +146,11 @@ def test_onset_and_release_have_both_rows_and_no_jump(open_fmu):
         assert abs(r["gap_f1"][rows[1]]) < 1e-16
     on = np.flatnonzero(np.abs(r.time - onset) <= 1e-12)
     off = np.flatnonzero(np.abs(r.time - release) <= 1e-12)
-    # (an FMI 2.0 plant's discrete outputs on the row before an event are its post-event ones: the
-    # pre-event convention carries only the velocities; the samples before and after tell)
-    assert r["closed_f1"][on[0] - 1] == 0 and r["closed_f1"][on[1]] == 1 and r["impacts"][on[1]] == 1
-    assert r["closed_f1"][off[0] - 1] == 1 and r["closed_f1"][off[1]] == 0
+    # the discrete outputs: before each event as they were (the record takes them from the sample
+    # before: they change only at events), after it the new ones
+    assert r["closed_f1"][on[0]] == 0 and r["impacts"][on[0]] == 0
+    assert r["closed_f1"][on[1]] == 1 and r["impacts"][on[1]] == 1
+    assert r["closed_f1"][off[0]] == 1 and r["closed_f1"][off[1]] == 0
     # inside the contact the gap is negative (penetration) and the force is Hertz's
     inside = (r.time > onset) & (r.time < release)
     assert inside.any()

@@ -227,7 +227,7 @@ def test_the_row_before_each_arm_impact_is_the_flight_up_to_it(arm_run):
 def test_both_rows_of_each_arm_impact_obey_the_frictionless_impact_law(arm_run):
     """Between the rows of each impact: q the same, q'+ the closed form from q'-, so W q'+ = -e W q'-,
     the tip's tangential velocity and the kinetic energy as the law says; the tip velocity and the
-    energy recorded after it are those of q'+ (and, as FMI 3.0, before it those of q'-)."""
+    energy recorded after it are those of q'+, and before it those of q'- (FMI 2.0: from <y>_pre)."""
     # fails if either row shows the other side's velocities (the ratio W q'+ / W q'- is then -1 or
     # 1/e), or if the impact takes another restitution
     variant, r = arm_run
@@ -243,8 +243,8 @@ def test_both_rows_of_each_arm_impact_obey_the_frictionless_impact_law(arm_run):
         worst["W q'+"] = max(worst["W q'+"], abs(J[1] @ v_plus + e * J[1] @ v_minus))
         worst["J_t q'+"] = max(worst["J_t q'+"], abs(J[0] @ v_plus - tangential))
         worst["T+ - T-"] = max(worst["T+ - T-"], abs(kinetic_plus - kinetic_minus + loss))
-        sides = [(after, v_plus, kinetic_plus)] + ([(before, v_minus, kinetic_minus)] if variant == "fmi3" else [])
-        for row, velocity, kinetic in sides:
+        # the tip's velocity and the energy, outputs of the plant, on both rows (FMI 2.0: <y>_pre)
+        for row, velocity, kinetic in ((before, v_minus, kinetic_minus), (after, v_plus, kinetic_plus)):
             tip_v = np.array([r["arm.vx"][row], r["arm.vy"][row]])
             worst["tip v"] = max(worst["tip v"], np.max(np.abs(tip_v - J @ velocity)))
             worst["energy"] = max(worst["energy"], abs(r["arm.energy"][row] - kinetic - potential(q)))

@@ -171,9 +171,10 @@ def test_the_impact_counter_counts_one_per_instant(runs, fmi):
     after_it = [int(count[np.flatnonzero(r.time == t)[-1]]) for t in located]
     assert before == [0, 1, 2] and after_it == [1, 2, 3], (before, after_it)
     print(f"\nFMI {fmi}: impacts {before} -> {after_it} at {[float(t) for t in located]} s, {int(count[-1])} at the end")
-    if fmi == 3:                             # returning early, the row before an event shows the count before it
-        rows_before = np.flatnonzero(r.side < 0)
-        assert np.array_equal(count[rows_before], np.searchsorted(instants, r.time[rows_before] - 1e-12, side="right"))
+    # the row before each event shows the count before it (FMI 3.0 reads it before Event Mode; an
+    # FMI 2.0 record takes a discrete output there from the previous sample)
+    rows_before = np.flatnonzero(r.side < 0)
+    assert np.array_equal(count[rows_before], np.searchsorted(instants, r.time[rows_before] - 1e-12, side="right"))
 
 
 @pytest.mark.parametrize("fmi", [2, 3])
