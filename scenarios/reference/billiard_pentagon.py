@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from scipy.integrate import solve_ivp
 
-N, ALPHA, T0, T1, DT = 5, 6.0, -2.5, 10.0, 0.01
+N, ALPHA, T0, T1, DT = 5, 6.0, -2.5, 10.5, 0.01   # T1 past the scenario's stop (10 s) by more than its time tolerances
 
 
 def closed_loop(n=N, alpha=ALPHA, t0=T0, t1=T1, sample=DT):
