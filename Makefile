@@ -28,7 +28,7 @@ test: fmus
 
 # the mutation probe (tests/mutation/mutants.toml): not part of `make test`, about a minute per mutant
 mutate: venv
-	$(PY) tests/mutation/probe.py
+	$(PY) tests/mutation/probe.py --jobs 2
 
 bench: fmus
 	$(PY) benchmarks/bench_plants.py --no-build

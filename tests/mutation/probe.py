@@ -10,6 +10,7 @@ caught by the build. Prints one line per mutant and the survivors; exit status 1
     .venv/bin/python tests/mutation/probe.py                 # every mutant
     .venv/bin/python tests/mutation/probe.py --only curvature  # those whose name contains it
     .venv/bin/python tests/mutation/probe.py --mutants my.toml # another list, same format
+    .venv/bin/python tests/mutation/probe.py --jobs 2          # two at a time, each in its own copy
 """
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import tomllib
 from pathlib import Path
@@ -82,6 +84,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="apply each mutant of tests/mutation/mutants.toml alone and run its tests")
     ap.add_argument("--only", default="", help="only the mutants whose name contains this text")
     ap.add_argument("--mutants", type=Path, default=MUTANTS, help=f"the list of mutants (default: {MUTANTS.name})")
+    ap.add_argument("--jobs", type=int, default=1, help="mutants run at once, each in its own scratch copy (default 1)")
     args = ap.parse_args(argv)
     try:
         mutants = [m for m in load_mutants(args.mutants) if args.only in m["name"]]
@@ -91,17 +94,33 @@ def main(argv=None) -> int:
     if not mutants:
         print(f"probe: no mutant's name contains {args.only!r}", file=sys.stderr)
         return 2
-    copy = scratch_copy()
-    survivors = []
-    try:
-        for m in mutants:
-            t0 = time.perf_counter()
-            caught, why = run(m, copy)
-            print(f"{'caught  ' if caught else 'SURVIVED'} [{time.perf_counter() - t0:4.0f} s] {m['name']}: {why}", flush=True)
-            if not caught:
-                survivors.append(m["name"])
-    finally:
-        shutil.rmtree(copy, ignore_errors=True)
+    survivors, lock = [], threading.Lock()
+
+    def worker(queue: list[dict]) -> None:
+        """Takes mutants from the shared queue and runs each in this worker's own scratch copy."""
+        copy = scratch_copy()
+        try:
+            while True:
+                with lock:
+                    if not queue:
+                        return
+                    m = queue.pop(0)
+                t0 = time.perf_counter()
+                caught, why = run(m, copy)
+                with lock:
+                    print(f"{'caught  ' if caught else 'SURVIVED'} [{time.perf_counter() - t0:4.0f} s] {m['name']}: {why}",
+                          flush=True)
+                    if not caught:
+                        survivors.append(m["name"])
+        finally:
+            shutil.rmtree(copy, ignore_errors=True)
+
+    queue = list(mutants)
+    threads = [threading.Thread(target=worker, args=(queue,)) for _ in range(max(1, min(args.jobs, len(mutants))))]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
     print(f"{len(mutants) - len(survivors)} of {len(mutants)} mutants caught" +
           (f"; survivors: {'; '.join(survivors)}" if survivors else ""))
     return 1 if survivors else 0
