@@ -178,14 +178,15 @@ def test_steering_the_pair_to_targets_in_cosimulation():
     for (t, row), a, b in zip(last_of_each, params["targets_a"], params["targets_b"]):
         assert abs(r["plant.q1"][row] - a) < 1e-11 and abs(r["plant.v1"][row] - b) < 1e-10
     # the object flies freely between impacts: each impact comes when its flight from the previous
-    # one's position and post-impact velocity reaches the next planned position (from the start at
-    # q1 = 0.05, v1 = 0.3); an impact that was not planned would end a flight early
-    q, v, t_prev, planned = 0.05, 0.3, 0.0, []
+    # one's position and post-impact velocity reaches the position where the next impact is located
+    # (from the start at q1 = 0.05, v1 = 0.3), so the times are the free flights' and the count is
+    # the plan's; an impact that was not planned would add a located impact and end a flight early
+    q, v, t_prev, by_free_flight = 0.05, 0.3, 0.0, []
     for _, row in located:
         t_prev += (r["plant.q1"][row] - q) / v
-        planned.append(t_prev)
+        by_free_flight.append(t_prev)
         q, v = r["plant.q1"][row], r["plant.v1"][row]
-    np.testing.assert_allclose([t for t, _ in located], planned, rtol=0, atol=3e-10)
+    np.testing.assert_allclose([t for t, _ in located], by_free_flight, rtol=0, atol=3e-10)
 
 
 def test_a_target_at_the_objects_own_position_is_a_detour_not_a_zero_length_flight():
