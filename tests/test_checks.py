@@ -390,3 +390,18 @@ def test_between_events_on_a_record_without_event_rows_judges_every_row():
     check = judge(table, bare)
     assert check.passed and "max 2.000e+00" in check.detail and "over 3 samples" in check.detail
     assert not judge({**table, "max": past(2.0, -INF)}, bare).passed
+
+
+@pytest.mark.parametrize("end, covered", [(2.0 - DT, True), (past(2.0 - DT, -INF), False)])
+def test_a_reference_that_ends_before_the_window_by_more_than_its_time_tolerance_fails(tmp_path, end, covered):
+    """The record runs to t = 2; a reference ending at 2 - time_tol still covers it (a tube's ends
+    reach time_tol beyond a sample), one ending a double earlier does not: np.interp would compare
+    the last row with the reference's end value, held, and the check fails saying so."""
+    t_ref = np.linspace(0.0, end, 9)
+    rows = [f"{float(t)!r},{float(h)!r}" for t, h in zip(t_ref, ramp(t_ref))]
+    (tmp_path / "ref.csv").write_text("time,ball.h\n" + "\n".join(rows) + "\n")
+    table = {"kind": "reference", "file": "ref.csv", "signals": ["ball.h"], "tol": 1.0, "time_tol": DT}
+    check = judge(table, trace(list(ramp(TIMES))), tmp_path / "s.toml")
+    assert check.passed == covered, check
+    if not covered:
+        assert check.detail == f"the window [0, 2] s runs past the reference ref.csv ([0, {end:.6g}] s)"
