@@ -49,6 +49,7 @@ CHECK_SCHEMA = {   # kind -> (keys and types, required keys, at least one of)
                   set()),
     "monotone": ({"signal": STR, "direction": STR, "tol": NUM, **WINDOW}, {"signal", "direction", "tol"}, set()),
 }
+REFERENCE_TIME_TOL = 1e-6   # s: the reference check's time tolerance where a table gives none
 MONOTONE_DIRECTIONS = {"non-increasing": -1.0, "non-decreasing": 1.0}   # direction -> sign of an allowed step
 
 
@@ -214,7 +215,7 @@ def _tube(path, where, name, ch, result: Result, post) -> CheckResult:
         raise ScenarioError(f"{path}: {where}.file = {ch['file']!r}: no such file next to the scenario")
     ref = np.genfromtxt(file, delimiter=",", names=True, deletechars="")
     tr = ref["time"]
-    dt, tol = float(ch.get("time_tol", 1e-6)), float(ch["tol"])
+    dt, tol = float(ch.get("time_tol", REFERENCE_TIME_TOL)), float(ch["tol"])
     mask = _window(ch, result, post)
     if not mask.any():
         return CheckResult(name, False, "no sample in the window")

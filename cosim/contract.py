@@ -30,10 +30,11 @@ over) reports its first and last event instants exactly, and counts the events b
 The pre-event convention (FMI 2.0): at an impact the kernel keeps the velocities just before it in
 the outputs ``<v>_pre`` (:data:`PRE_SUFFIX`), and gives each of the plant's own outputs (functions of
 q and v: an end effector's velocity, an energy) a ``<y>_pre`` with those velocities; the component
-reads them for the row before the event (:meth:`cosim.components.Component.pre_reader`). The
-kernel's contact outputs (forces, closed flags, the impact counter) have no pre-event value: on that
-row they show the post-event ones. In FMI 3.0 the row before the event is every output read before
-Event Mode.
+reads them for the row before the event (:meth:`cosim.components.Component.pre_reader`); its
+discrete outputs (closed flags, impulses, the impact counter), which change only at events, are
+there the previous sample's (:meth:`cosim.components.Component.held_until_events`). The contact
+forces have no pre-event value: on that row they show the post-event ones. In FMI 3.0 the row
+before the event is every output read before Event Mode.
 """
 from __future__ import annotations
 
