@@ -97,16 +97,19 @@ def test_energy_jumps_only_by_the_control_work(variant):
     velocity v(t_j) + u (t_impact - t_j) from the previous row, moving out into the circle
     (v . n > 0 at the flight's point of impact n), the row after its reflection, v.n reversed and
     v.t kept (the angle of incidence is the angle of reflection), |v| the same."""
-    # failed before: both energies were read on the post-event state (the FMI 2.0 row before
-    # carries the pre-impact values only for the velocities, v_pre); fails if the row before an
-    # impact shows the post-impact velocity (the master's self._row(set(), ...), the kernel's v_pre
-    # taken after the impact, an FMI 3.0 snapshot not kept or taken after event mode's update), if
-    # a block's output there is not the one that acted, or if an impact is not elastic
+    # failed before: both energies were read on the post-event state; now every output of the FMI
+    # 2.0 row before an impact, the energy included, is its pre-impact value (<y>_pre). Fails if the
+    # row before an impact shows the post-impact velocity (the master's self._row(set(), ...), the
+    # kernel's v_pre taken after the impact, an FMI 3.0 snapshot not kept or taken after event
+    # mode's update), if a block's output there is not the one that acted, or if an impact is not
+    # elastic
     _, r = run(variant, 1e-3)
     x, y, vx, vy = (r[f"plant.{n}"] for n in ("x", "y", "vx", "vy"))
     ux, uy = r["plant.ux"], r["plant.uy"]        # what acted on the plant over the step from each row
     kinetic = 0.5 * (vx ** 2 + vy ** 2)
-    assert np.max(np.abs(r["plant.energy"][r.side != -1] - kinetic[r.side != -1])) <= 4e-16
+    # the energy output on every row, the rows before the impacts included
+    energy_err = np.max(np.abs(r["plant.energy"] - kinetic))
+    assert energy_err <= 4e-16
     # between events: the work of the held u over each step
     j = np.flatnonzero((r.side[:-1] != -1) & (r.side[1:] != 1))
     work = ux[j] * (x[j + 1] - x[j]) + uy[j] * (y[j + 1] - y[j])
@@ -138,10 +141,11 @@ def test_energy_jumps_only_by_the_control_work(variant):
         worst["normal"] = max(worst["normal"], abs(v_plus @ n + v_minus @ n))
         worst["tangent"] = max(worst["tangent"], abs(v_plus @ tangent - v_minus @ tangent))
         worst["energy"] = max(worst["energy"], abs(r["plant.energy"][after] - kinetic[before]))
-    print(f"\n{variant or 'block'}: step work {step_err:.3g} J, run work {total_err:.3g} J; at the impacts: "
+    print(f"\n{variant or 'block'}: energy output {energy_err:.3g} J, step work {step_err:.3g} J, run work {total_err:.3g} J; at the impacts: "
           + ", ".join(f"{k} {v:.3g}" for k, v in worst.items()))
-    # measured: 1.1e-15 J a step, 4.9e-14 J over the run's 12500 steps; the flight 0 (a few ulps
-    # allowed), 7.6e-15 m off the circle, 3.3e-16 m/s in v.n, v.t and 3.3e-16 J in T
+    # measured: the energy output 0 J off |v|^2 / 2 on every row; 1.1e-15 J a step, 4.9e-14 J over
+    # the run's 12500 steps; the flight 0 (a few ulps allowed), 7.6e-15 m off the circle, 3.3e-16 m/s
+    # in v.n, v.t and 3.3e-16 J in T
     assert step_err <= 2e-14 and total_err <= 5e-13
     assert worst["flight"] <= 1e-14 and worst["circle"] <= 1e-13
     assert worst["normal"] <= 1e-14 and worst["tangent"] <= 1e-14 and worst["energy"] <= 1e-14
