@@ -242,8 +242,9 @@ def drop_ball(fmus, fmi=2, push=None, stop=2.0, step=0.05):
 def test_both_samples_of_an_impact(fmus, fmi):
     """At every located impact of the ball, as FMI 2.0 (rolled back and stepped to it: v_pre) and as
     FMI 3.0 (returning early: the values read before event mode): the sample before it shows
-    v = v_pre (the first one -sqrt(2 g h0)), the block's output and every input as they were on the
-    previous sample; the sample after it shows v = -e v_pre and the block's inputs equal to the
+    the flight's v_pre in closed form (-sqrt(2 g h0) at the first, at t = sqrt(2 h0 / g), then the
+    flight under the held forces), the block's output and every input as they were on the previous
+    sample; the sample after it shows h = 0, v = -e v_pre and the block's inputs equal to the
     ball's outputs."""
     # fails if the master records the sample before an event without the pre-impact velocities
     # (self._row(set(), rows[-1]): v there is -e v_pre), without the held-outputs branch for blocks
@@ -255,37 +256,41 @@ def test_both_samples_of_an_impact(fmus, fmi):
     assert r.rollbacks == (0 if fmi == 3 else 3)
     impacts = [e.t for e in r.events if e.component == "ball" and e.kind == EventKind.IMPACT]
     assert len(impacts) == 3
+    worst = dict.fromkeys(("t1", "v_pre", "h", "newton"), 0.0)
     for k, t_ev in enumerate(impacts):
         rows = np.flatnonzero(r.time == t_ev)
         assert list(r.side[rows]) == [-1, 1] and list(r.held[rows]) == [True, False]
         before, after = rows
         prev = before - 1
         assert r.time[prev] < t_ev and r.side[prev] == 0
-        v_pre = r["ball.v_pre"][after]
-        assert v_pre < -1.0
-        # before: the pre-impact velocity (the flight's, integrated here from the recorded force,
-        # held over each step, m = 1), what the block held, the inputs that acted
-        assert r["ball.v"][before] == v_pre
+        # the pre-impact velocity in closed form: free fall to the first impact, then the flight
+        # from the previous impact's row after under the recorded force, held over each step (m = 1)
         if k == 0:
-            assert abs(r["ball.v"][before] + math.sqrt(2 * GBALL * H0)) <= 1e-12
+            worst["t1"] = abs(t_ev - math.sqrt(2 * H0 / GBALL))
+            v_pre = -math.sqrt(2 * GBALL * H0)
         else:
             start = np.flatnonzero(r.time == impacts[k - 1])[-1]
-            flight = r["ball.v"][start] + sum((r["ball.F"][j] - GBALL) * (r.time[j + 1] - r.time[j])
-                                              for j in range(start, before))
-            assert abs(r["ball.v"][before] - flight) <= 1e-12
+            v_pre = r["ball.v"][start] + sum((r["ball.F"][j] - GBALL) * (r.time[j + 1] - r.time[j])
+                                             for j in range(start, before))
+        assert v_pre < -1.0
+        # before: that velocity, what the block held, the inputs that acted
+        worst["v_pre"] = max(worst["v_pre"], abs(r["ball.v"][before] - v_pre))
         assert r["push.F"][before] == r["push.F"][prev]
         for name in ("push.h", "push.v", "ball.F"):
             assert r[name][before] == r[name][prev], name
-        # after: Newton's law, and the block's inputs are the ball's outputs there
-        assert abs(r["ball.v"][after] + E * v_pre) <= 1e-12
+        # after: on the ground, Newton's law from the closed-form v_pre, and the block's inputs are
+        # the ball's outputs there
+        worst["h"] = max(worst["h"], abs(r["ball.h"][after]))
+        worst["newton"] = max(worst["newton"], abs(r["ball.v"][after] + E * v_pre))
         assert r["push.h"][after] == r["ball.h"][after] and r["push.v"][after] == r["ball.v"][after]
-        if k == 0:
-            assert abs(t_ev - math.sqrt(2 * H0 / GBALL)) <= 1e-12
-        else:
+        if k > 0:
             # the held-outputs branch matters here: the block's output at t_ev from the same inputs
             # is not what it held
             u_prev = {"h": r["push.h"][prev], "v": r["push.v"][prev]}
             assert abs(push.output(t_ev, u_prev)["F"] - r["push.F"][prev]) > 1e-3
+    print(f"\nFMI {fmi}: " + ", ".join(f"{k} {x:.3g}" for k, x in worst.items()))
+    # measured: 5.6e-17 s, 8.9e-16 m/s, 2.8e-16 m, 4.4e-16 m/s (velocities of 3-4 m/s: a few ulps)
+    assert worst["t1"] <= 1e-15 and worst["v_pre"] <= 1e-14 and worst["h"] <= 1e-14 and worst["newton"] <= 1e-14
 
 
 def test_connection_mismatch_fails_just_outside_its_bound(fmus):
