@@ -144,6 +144,7 @@ def test_a_blocks_output_before_and_after_each_impact(fmus, fmi):
 # ---------------------------------------------------------------- the arm's end effector
 
 E_N = 0.7           # model.toml's e_n, which arm_cyclic_pdplus keeps
+ARM_IMPACTS, ACCUMULATIONS = 85, 4     # of the run, each accumulation ended by one plastic impact
 
 
 def potential(q):
@@ -208,7 +209,7 @@ def test_the_row_before_each_arm_impact_is_the_flight_up_to_it(arm_run):
     # event mode's update), or the supervisor's output at the impact instead of the one it held
     variant, r = arm_run
     rows = impact_rows(r)
-    assert len(rows) == 85 and sum(e == 0.0 for _, e, *_ in rows) == 4     # four accumulations
+    assert len(rows) == ARM_IMPACTS and sum(e == 0.0 for _, e, *_ in rows) == ACCUMULATIONS
     err, on_ground = 0.0, 0.0
     for t, e, before, after, prev in rows:
         assert r.side[prev] != -1 and r["arm.on_ground"][prev] == 0 and r.time[prev] < t
@@ -232,7 +233,9 @@ def test_both_rows_of_each_arm_impact_obey_the_frictionless_impact_law(arm_run):
     # 1/e), or if the impact takes another restitution
     variant, r = arm_run
     worst = dict.fromkeys(("q'+", "W q'+", "J_t q'+", "T+ - T-", "tip v", "energy"), 0.0)
-    for t, e, before, after, _ in impact_rows(r):
+    rows = impact_rows(r)
+    assert len(rows) == ARM_IMPACTS and sum(e == 0.0 for _, e, *_ in rows) == ACCUMULATIONS
+    for t, e, before, after, _ in rows:
         q, v_minus = joint(r, before)
         q_after, v_plus = joint(r, after)
         assert np.array_equal(q_after, q)
