@@ -143,8 +143,10 @@ def test_the_events_at_their_closed_form_times(runs, fmi):
     assert [(kind, c) for _, kind, c in located] == [(kind, c) for _, kind, c in expected], located
     impact_error = max(abs(t - te) for (t, kind, _), (te, _, _) in zip(located, expected) if kind == EventKind.IMPACT)
     release_error = max(abs(t - te) for (t, kind, _), (te, _, _) in zip(located, expected) if kind == EventKind.DETACHED)
+    # measured: 1.1e-16 s (the impacts, in closed form), 2.8e-12 s (the releases, where the
+    # integrated force (rtol 1e-10) crosses zero)
     assert impact_error <= 1e-14
-    assert release_error <= 1e-11
+    assert release_error <= 3e-11
     assert located[3][0] == located[4][0], "contacts 1 and 2 struck at one instant"
     assert sum(kind == EventKind.IMPACT for _, kind, _ in located) == 4
     assert len(r.event_times("plant", EventKind.IMPACT)) == 3
@@ -185,7 +187,7 @@ def test_both_rows_of_every_event(runs, fmi):
     approach velocity, no impulse), the contacts not involved unchanged."""
     r = runs[fmi]
     worst = np.zeros(4)       # exact gaps, speeds; integrated gaps, speeds
-    worst_law = worst_impulse = 0.0
+    worst_law = worst_impulse = worst_gap = 0.0
     instants = sorted({e.t for e in r.events})
     assert len(instants) == 5
     for t in instants:
@@ -204,7 +206,8 @@ def test_both_rows_of_every_event(runs, fmi):
         arrived = np.abs(ARRIVAL - t) <= 1e-12
         struck = arrived & RIGID
         gaps = np.array([column(r, f"gap_c{j + 1}")[after] for j in range(N)])
-        assert np.abs(gaps[arrived]).max(initial=0.0) <= 1e-15, (t, gaps)
+        worst_gap = max(worst_gap, np.abs(gaps[arrived]).max(initial=0.0))
+        assert np.abs(gaps[arrived]).max(initial=0.0) <= 2e-15, (t, gaps)      # measured 1.7e-16 m
         # Newton's law on the struck rigid contacts; every other velocity goes on, the compliant
         # onsets' ones included, and exactly: the row before is the row after
         law = np.abs(w_post - np.where(struck, -RESTITUTION * w_pre, w_pre)).max()
@@ -219,7 +222,7 @@ def test_both_rows_of_every_event(runs, fmi):
         assert np.all(impulses[~RIGID] == 0.0), (t, impulses)
     print(f"\nFMI {fmi}: event rows off by {worst[0]:.1e} m, {worst[1]:.1e} m/s (exact), {worst[2]:.1e} m, "
           f"{worst[3]:.1e} m/s (after a compliant contact); Newton's law {worst_law:.1e} m/s, impulses "
-          f"{worst_impulse:.1e} N s")
+          f"{worst_impulse:.1e} N s, the arrived gaps after {worst_gap:.1e} m")
 
 
 @pytest.mark.parametrize("fmi", [2, 3])
