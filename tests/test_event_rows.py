@@ -1,6 +1,7 @@
 """Both rows of an event against closed forms, through the FMI 2.0 path (the plant rolled back and
-stepped to the event: its `<v>_pre` outputs) and the FMI 3.0 one (the plant returning early: its
-values read before event mode).
+stepped to the event: every output y read from its `<y>_pre`, the value with the pre-impact
+velocities, and the discrete outputs without one taken from the previous sample) and the FMI 3.0
+one (the plant returning early: its values read before event mode).
 
 A block's output: the row before an event shows what the block held since the last point (its law
 at that point, from the inputs it sampled at the point before), the row after it the law at the
@@ -16,8 +17,10 @@ ground's gap y(q) and its gradient row W):
     q'+ = q'- - (1 + e) M^-1 W^T (W q'-) / (W M^-1 W^T),  so  W q'+ = -e W q'-,
     J_t q'+ = J_t q'- - (1 + e) (J_t M^-1 W^T) (W q'-) / (W M^-1 W^T),
     T+ - T- = -(1 - e^2)/2 (W q'-)^2 / (W M^-1 W^T),
-with e = e_n = 0.7, and e = 0 at the last impact of each accumulation (its remaining bounces summed,
-the contact closed after them).
+with e = e_n = 0.7, and e = 0 at the last impact of each accumulation: once the next bounce would
+rise less than zeno_gap, the kernel sums the remaining bounces (a geometric series of flight times,
+2 w+ / (|a| (1 - e)) in all) instead of simulating them, takes that impact as plastic (the tip's
+normal velocity to 0) and holds the contact, reported closed at the accumulation point.
 """
 import math
 

@@ -3,15 +3,16 @@ M = diag(m), W = I and F = 0, so that each gap z_j = q_j + c_j is a body of its 
 z_j = 0 at t_j with the speed V_j (z_j = V_j (t_j - t) before): contacts 1 and 3 rigid, 2 and 4
 Kelvin-Voigt. The impact counter ("impacts": one per instant at which anything is struck) and both
 rows of every event against the closed forms, as FMI 2.0 (rolled back and stepped to each event:
-the `<v>_pre` outputs) and as FMI 3.0 (returning early).
+on the row before, every output y read from its `<y>_pre` and the discrete outputs without one,
+the counter among them, taken from the previous sample) and as FMI 3.0 (returning early).
 
 - Rigid contact j, Newton's law (J.-M. Bourgeot and B. Brogliato, "Tracking control of
   complementarity Lagrangian systems", International Journal of Bifurcation and Chaos 15(6),
   1839-1866, 2005, eqs. 2-4; with W = I the Delassus matrix is diag(1/m) and the law falls apart per
   contact): it leaves at e_j V_j, z_j = e_j V_j (t - t_j), with the impulse P_j = m_j (1 + e_j) V_j.
-- Compliant contact j, Kelvin-Voigt k delta + c delta' on the penetration delta = -z_j (the models
-  B. Brogliato, "Feedback control of multibody systems with joint clearance and dynamic backlash: a
-  tutorial", Multibody System Dynamics 42(3), 283-315, 2018, Sec. 1, names): no impulse, the
+- Compliant contact j, Kelvin-Voigt k delta + c delta' on the penetration delta = -z_j (a model
+  named in Sec. 1 of B. Brogliato, "Feedback control of multibody systems with joint clearance and
+  dynamic backlash: a tutorial", Multibody System Dynamics 42(3), 283-315, 2018): no impulse, the
   velocity goes on through the onset; m delta'' + c delta' + k delta = 0 from delta = 0, delta' = V,
   so with omega = sqrt(k/m), zeta = c / (2 sqrt(k m)), omega_d = omega sqrt(1 - zeta^2) and s = t - t_j,
   delta = (V / omega_d) exp(-zeta omega s) sin(omega_d s), until the force is zero (the contact ends
