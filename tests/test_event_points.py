@@ -25,7 +25,7 @@ from cosim.master import Connection, Master
 L1 = L2 = 0.5
 M1 = M2 = 1.0
 I1 = I2 = 1.0
-G = 9.8
+G_ARM = 9.8        # model.toml's g (the Siconos example's), not the ball's GBALL
 
 
 def arm_mass(q):
@@ -41,7 +41,7 @@ def arm_rhs(q, v, tau):
     s2 = math.sin(q[1])
     dM = np.array([[-M2 * L1 * L2 * s2, -M2 * L1 * L2 * s2 / 2], [-M2 * L1 * L2 * s2 / 2, 0.0]])   # dM/dtheta2
     c1, c12 = math.cos(q[0]), math.cos(q[0] + q[1])
-    dV = G * np.array([M1 * L1 / 2 * c1 + M2 * (L1 * c1 + L2 / 2 * c12), M2 * L2 / 2 * c12])
+    dV = G_ARM * np.array([M1 * L1 / 2 * c1 + M2 * (L1 * c1 + L2 / 2 * c12), M2 * L2 / 2 * c12])
     return np.asarray(tau) - v[1] * dM @ v + np.array([0.0, 0.5 * v @ dM @ v]) - dV
 
 

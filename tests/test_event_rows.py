@@ -23,6 +23,7 @@ rise less than zeno_gap, the kernel sums the remaining bounces (a geometric seri
 normal velocity to 0) and holds the contact, reported closed at the accumulation point.
 """
 import math
+import tomllib
 
 import numpy as np
 import pytest
@@ -32,7 +33,7 @@ from blocks import SampledPush
 from cosim.build import ROOT
 from cosim.contract import Event, EventKind
 from cosim.scenario import Scenario
-from test_event_points import E, GBALL, G, L1, L2, M1, M2, arm_mass, arm_rhs, drop_ball, tip, tip_jacobian
+from test_event_points import E, GBALL, G_ARM, L1, L2, M1, M2, arm_mass, arm_rhs, drop_ball, tip, tip_jacobian
 
 # ---------------------------------------------------------------- a block's output on both rows
 
@@ -146,13 +147,14 @@ def test_a_blocks_output_before_and_after_each_impact(fmus, fmi):
 
 # ---------------------------------------------------------------- the arm's end effector
 
-E_N = 0.7           # model.toml's e_n, which arm_cyclic_pdplus keeps
+E_N = next(p["start"] for p in tomllib.loads((ROOT / "plant_src" / "two_link_arm" / "model.toml").read_text())["parameters"]
+           if p["name"] == "en")       # model.toml's e_n (0.7), which arm_cyclic_pdplus keeps
 ARM_IMPACTS, ACCUMULATIONS = 85, 4     # of the run, each accumulation ended by one plastic impact
 
 
 def potential(q):
     """V(q) of the two links (masses at their middles)."""
-    return G * (M1 * L1 / 2 * math.sin(q[0]) + M2 * (L1 * math.sin(q[0]) + L2 / 2 * math.sin(q[0] + q[1])))
+    return G_ARM * (M1 * L1 / 2 * math.sin(q[0]) + M2 * (L1 * math.sin(q[0]) + L2 / 2 * math.sin(q[0] + q[1])))
 
 
 def frictionless_impact(q, v_minus, e):
@@ -182,9 +184,9 @@ def arm_run(request, fmus):
 
 
 def impact_rows(r):
-    """(t, e, before, after, prev) of every impact of the arm: e the restitution Newton's law takes
-    there (0 at the last impact of an accumulation, which the contact's closing follows), the rows
-    on both sides of it and the row the step to it started from."""
+    """(t, e, before, after) of every impact of the arm: e the restitution Newton's law takes there
+    (0 at the last impact of an accumulation, which the contact's closing follows) and the rows on
+    both sides of it (the row before - 1 is the one the step to it started from)."""
     arm = [e for e in r.events if e.component == "arm"]
     out = []
     for i, ev in enumerate(arm):
@@ -194,11 +196,12 @@ def impact_rows(r):
         e = 0.0 if following is not None and following.kind == EventKind.CLOSED else E_N
         at = np.flatnonzero(r.time == ev.t)
         assert list(r.side[at]) == [-1, 1] and list(r.held[at]) == [True, False], ev
-        out.append((ev.t, e, at[0], at[1], at[0] - 1))
+        out.append((ev.t, e, at[0], at[1]))
     return out
 
 
 def joint(r, row):
+    """The arm's joint angles q and velocities q' on a row."""
     return (np.array([r["arm.theta1"][row], r["arm.theta2"][row]]),
             np.array([r["arm.omega1"][row], r["arm.omega2"][row]]))
 
@@ -214,7 +217,8 @@ def test_the_row_before_each_arm_impact_is_the_flight_up_to_it(arm_run):
     rows = impact_rows(r)
     assert len(rows) == ARM_IMPACTS and sum(e == 0.0 for _, e, *_ in rows) == ACCUMULATIONS
     err, on_ground = 0.0, 0.0
-    for t, e, before, after, prev in rows:
+    for t, e, before, after in rows:
+        prev = before - 1
         assert r.side[prev] != -1 and r["arm.on_ground"][prev] == 0 and r.time[prev] < t
         tau = np.array([r["arm.tau1"][before], r["arm.tau2"][before]])
         assert list(tau) == [r["arm.tau1"][prev], r["arm.tau2"][prev]] == [r["pd.tau1"][before], r["pd.tau2"][before]]
@@ -224,7 +228,7 @@ def test_the_row_before_each_arm_impact_is_the_flight_up_to_it(arm_run):
         err = max(err, np.max(np.abs(np.r_[q - q_f, v_minus - v_f])))
         on_ground = max(on_ground, abs(tip(q)[1]))
         assert tip_jacobian(q)[1] @ v_minus < 0
-    print(f"\n{variant or 'FMI 2'}: {len(rows)} impacts, the row before off the flight by {err:.3g}, tip off the ground by {on_ground:.3g} m")
+    print(f"\n{'FMI 3' if variant else 'FMI 2'}: {len(rows)} impacts, the row before off the flight by {err:.3g}, tip off the ground by {on_ground:.3g} m")
     assert err <= 1e-14 and on_ground <= 1e-14      # measured: 2.2e-16, 1.7e-16 m
 
 
@@ -238,7 +242,7 @@ def test_both_rows_of_each_arm_impact_obey_the_frictionless_impact_law(arm_run):
     worst = dict.fromkeys(("q'+", "W q'+", "J_t q'+", "T+ - T-", "tip v", "energy"), 0.0)
     rows = impact_rows(r)
     assert len(rows) == ARM_IMPACTS and sum(e == 0.0 for _, e, *_ in rows) == ACCUMULATIONS
-    for t, e, before, after, _ in rows:
+    for t, e, before, after in rows:
         q, v_minus = joint(r, before)
         q_after, v_plus = joint(r, after)
         assert np.array_equal(q_after, q)
@@ -254,7 +258,7 @@ def test_both_rows_of_each_arm_impact_obey_the_frictionless_impact_law(arm_run):
             tip_v = np.array([r["arm.vx"][row], r["arm.vy"][row]])
             worst["tip v"] = max(worst["tip v"], np.max(np.abs(tip_v - J @ velocity)))
             worst["energy"] = max(worst["energy"], abs(r["arm.energy"][row] - kinetic - potential(q)))
-    print(f"\n{variant or 'FMI 2'}: " + ", ".join(f"{k} {x:.3g}" for k, x in worst.items()))
+    print(f"\n{'FMI 3' if variant else 'FMI 2'}: " + ", ".join(f"{k} {x:.3g}" for k, x in worst.items()))
     # measured: 1.1e-16 rad/s, 2.8e-17 and 4.9e-17 m/s, 1.4e-17 J, 6.9e-18 m/s, 0 J
     assert worst["q'+"] <= 1e-14 and worst["W q'+"] <= 2e-15 and worst["J_t q'+"] <= 2e-15
     assert worst["T+ - T-"] <= 1e-15 and worst["tip v"] <= 5e-16 and worst["energy"] <= 1e-14

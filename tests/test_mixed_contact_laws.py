@@ -98,7 +98,7 @@ def run(fmi):
     for j in range(N):
         i = j + 1
         parameters.update({f"M{i}{i}": MASS[j], f"c{i}": OFFSET[j], f"v{i}0": -SPEED[j], f"e{i}": RESTITUTION[j],
-                           f"law{i}": 0 if RIGID[j] else LAW["Kelvin-Voigt"]})
+                           f"law{i}": LAW["rigid"] if RIGID[j] else LAW["Kelvin-Voigt"]})
         if not RIGID[j]:
             parameters.update({f"stiffness{i}": STIFFNESS[j], f"damping{i}": DAMPING[j]})
     with FMU(fmu_path(ROOT / "fmus", "LinearProbe", fmi)) as fmu:
