@@ -182,7 +182,6 @@ class FMUComponent(Component):
         self._feedthrough = _fmu_feedthrough(md)
         self._vr = {v.name: v.valueReference for v in md.modelVariables}
         self._types = dict(fmu.types)
-        self._discrete = {v.name for v in md.modelVariables if v.causality == "output" and v.variability == "discrete"}
         self._readers: dict[tuple, Callable] = {}
         # the FMI functions as ctypes objects of our own, without argtypes: arguments made once
         # (c_void_p, c_size_t, arrays) pass without conversion, at a third of the cost per call
@@ -205,6 +204,12 @@ class FMUComponent(Component):
             self._read_masks = self._direct_reader([n for _, _, n in masks])
             self._read_times = self._direct_reader([contract.FIRST_TIME, contract.LAST_TIME])
         self._ind_before = None     # indicator values at the start of the next step (None: read them)
+        # our plant's discrete outputs that change only at its events and have no pre-event value
+        # (impacts, closed flags, impulses, v_pre itself); not those that describe the last doStep
+        per_step = {contract.FIRST_TIME, contract.EVENT_COUNT, *(o.name for o in contract.contact_mask_outputs())}
+        self._held_until_events = {v.name for v in md.modelVariables if v.causality == "output"
+                                   and v.variability == "discrete" and v.name not in per_step
+                                   and v.name + contract.PRE_SUFFIX not in self.outputs} if self.native_events else set()
         self._crossing_at = math.nan    # the last crossing bracketed
         self.plan_reads([])
 
@@ -295,10 +300,10 @@ class FMUComponent(Component):
         return self._readers[key]
 
     def held_until_events(self, names: list[str]) -> list[int]:
-        """An FMI 2.0 FMU's discrete outputs without a pre-event value (``<y>_pre``): it steps
+        """Our FMI 2.0 plant's discrete outputs without a pre-event value (``<y>_pre``): it steps
         through its events, so what is read at an event point is after them (its impact counter,
-        closed flags, impulses)."""
-        return [i for i, n in enumerate(names) if n in self._discrete and n + contract.PRE_SUFFIX not in self.outputs]
+        closed flags, impulses). A foreign FMU's may change at events the master does not see."""
+        return [i for i, n in enumerate(names) if n in self._held_until_events]
 
     def pre_reader(self, names: list[str]):
         """Our plant's pre-impact velocities ``<v>_pre`` (cosim.contract.PRE_SUFFIX) in place of

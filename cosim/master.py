@@ -315,7 +315,8 @@ class Master:
                 raise SimulationError(f"NaN at t = {self._t:.12g} s in {', '.join(bad)}")
             feed.write(values, derivs)
 
-    def _row(self, struck: set[str] = frozenset(), previous: list[float] | None = None) -> list[float]:
+    def _row(self, struck: set[str] = frozenset(), previous: list[float] | None = None,
+             stepped_over: set[str] = frozenset()) -> list[float]:
         """The recorded signals now, in the recorders' order (run() puts the columns in the
         record's order at the end). For the sample before an event (`previous` given): a component
         with an event at this point shows what it had just before it (its discrete variables that it
@@ -327,8 +328,9 @@ class Master:
                 row += previous[rec.start:rec.stop]
             elif rec.component.name in struck:
                 row += rec.read_pre()
-                for k in rec.held_until_events:
-                    row[k] = previous[k]
+                if rec.component.name not in stepped_over:
+                    for k in rec.held_until_events:
+                        row[k] = previous[k]
             else:
                 row += rec.read()
         return row
@@ -353,7 +355,10 @@ class Master:
         at_end = [e for e in events if e.t >= t - self.coincidence_tol]
         self._last_located.update((e.component, t) for e in at_end)
         if self.record_pre_events:
-            self._sample(t, BEFORE, self._row({e.component for e in at_end}, self._rows[-1]))
+            # a component with events earlier in the step (stepped over) has discrete values the
+            # previous sample does not hold: those are read as they are
+            stepped_over = {e.component for e in events if e.t < t - self.coincidence_tol}
+            self._sample(t, BEFORE, self._row({e.component for e in at_end}, self._rows[-1], stepped_over))
         self.exchange()
         self._react(t, events)
         self._sample(t, AFTER)

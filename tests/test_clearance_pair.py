@@ -120,12 +120,15 @@ def test_held_then_released():
     b, af = rows(r, ti)
     w, e = t_imp - 0.5, 0.5
     v1, v2 = 1 + w, 1 + 2 * w
-    assert (r["plant.v1_pre"][b], r["plant.v2_pre"][b]) == pytest.approx((v1, v2), abs=1e-14)
+    # before it the approach velocities; after it the kernel keeps them in v_pre (on the row before,
+    # v_pre is the last impact's before this one, as FMI 3.0 reads it: none here)
+    assert (r["plant.v1"][b], r["plant.v2"][b]) == pytest.approx((v1, v2), abs=1e-14)
+    assert (r["plant.v1_pre"][af], r["plant.v2_pre"][af]) == pytest.approx((v1, v2), abs=1e-14)
     assert (r["plant.v1"][af], r["plant.v2"][af]) == pytest.approx(
         (v1 + M2 / (M1 + M2) * (1 + e) * w, v2 - M1 / (M1 + M2) * (1 + e) * w), abs=1e-14)
     assert r["plant.v1"][af] - r["plant.v2"][af] == pytest.approx(e * w, abs=1e-14)
     assert r["plant.impulse_f2"][af] == pytest.approx(M1 * M2 / (M1 + M2) * (1 + e) * w, abs=1e-14)
-    assert abs(r["plant.gap_f2"][af]) < 1e-15 and r["plant.impacts"][b] == r["plant.impacts"][af] == 1
+    assert abs(r["plant.gap_f2"][af]) < 1e-15 and r["plant.impacts"][b] == 0 and r["plant.impacts"][af] == 1
 
 
 def test_released_into_a_force_the_lcp_holds():
@@ -198,10 +201,10 @@ def test_remark6_switching(params):
     for k, (tk, _) in enumerate(impacts, start=1):
         assert abs(tk - impact(k)) < 1e-11, k
         b, af = rows(r, tk)
-        s_pre = r["plant.v1_pre"][b] - r["plant.v2_pre"][b]
+        s_pre = r["plant.v1"][b] - r["plant.v2"][b]          # the row before: the approach velocities
         s_post = r["plant.v1"][af] - r["plant.v2"][af]
         assert abs(s_pre + w * e ** (k - 1)) < 1e-11, k
-        assert abs(r["plant.v1_pre"][b] - (V(tk) + m2 / (m1 + m2) * s_pre)) < 1e-13, k
+        assert abs(r["plant.v1"][b] - (V(tk) + m2 / (m1 + m2) * s_pre)) < 1e-13, k
         if k < len(impacts):          # the last simulated one ends in the kernel's summed tail
             assert abs(s_post - w * e ** k) < 1e-11, k
             assert abs(r["plant.v2"][af] - (V(tk) - m1 / (m1 + m2) * s_post)) < 1e-13, k

@@ -275,8 +275,8 @@ K_BEARING, EXPONENT = 1e9, 1.5          # N/m^1.5; Hertz's exponent, and Hunt-Cr
 
 def compliant_run(law):
     """scenarios/fourbar_clearance.toml with the journal-bearing contact compliant (k = 1e9 N/m^1.5,
-    e = 0.5, at rtol = 1e-12, atol = 1e-14) over its 3 s. Returns the record and, on every row,
-    D = sum_k tau_k dtheta1_k - (E + U)|_0^t, the work of the held crank torque less the change of
+    e = 0.5, at rtol = 1e-12, atol = 1e-14) over its 3 s. Returns the record and, on every row but
+    those before events, D = sum_k tau_k dtheta1_k - (E + U)|_0^t, the work of the held crank torque less the change of
     the energy E (kinetic and gravity, the plant's output) and of the contact's elastic energy
     U = k delta^(n+1)/(n+1) = (2/5) k delta^(5/2), delta = max(-gap_J4, 0) (the potential of the
     elastic part k delta^n of the force); and sum_k |tau_k dtheta1_k|, the work that flowed."""
@@ -284,9 +284,12 @@ def compliant_run(law):
                                                  "rtol": 1e-12, "atol": 1e-14}})
     r = sc.run()
     assert r.time[-1] == 3.0                    # the run completes
-    delta = np.maximum(-r["plant.gap_J4"], 0.0)
-    stored = r["plant.energy"] + K_BEARING * delta ** (EXPONENT + 1) / (EXPONENT + 1)
-    dW = r["pd.tau"][:-1] * np.diff(r["plant.theta1"])
+    # the rows after events and between them: the row before a compliant onset shows the plant at the
+    # onset's located instant, up to coincidence_tol (7.6e-13 s here) before the point
+    acting = r.side != -1
+    delta = np.maximum(-r["plant.gap_J4"][acting], 0.0)
+    stored = r["plant.energy"][acting] + K_BEARING * delta ** (EXPONENT + 1) / (EXPONENT + 1)
+    dW = r["pd.tau"][acting][:-1] * np.diff(r["plant.theta1"][acting])
     D = np.concatenate([[0.0], np.cumsum(dW)]) - (stored - stored[0])
     return r, D, np.abs(dW).sum()
 
@@ -307,7 +310,9 @@ def test_a_hertz_bearing_conserves_the_energy_with_its_elastic_part(fmus):
           f"(>= {lam[gap <= 0].min():.2e} N where the journal penetrates)")
     assert len(onsets) == len(releases) > 100 and -gap.min() > 1e-4
     assert np.abs(D).max() <= 1e-10 * flow
-    pressed = (r["plant.closed_J4"] == 1.0) & (gap < 0)
+    # (not on the row before a release: there the contact was closed, and the force an FMI 2.0 plant
+    # shows is the one after the event, 0)
+    pressed = (r["plant.closed_J4"] == 1.0) & (gap < 0) & (r.side != -1)
     np.testing.assert_allclose(lam[pressed], K_BEARING * (-gap[pressed]) ** 1.5, rtol=1e-14, atol=0)
     assert lam[gap <= 0].min() >= 0.0 and lam.min() >= -3e-11
 
