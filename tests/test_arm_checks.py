@@ -14,39 +14,28 @@ complementarity Lagrangian systems", International Journal of Bifurcation and Ch
     arm_transition_pdplus.toml while "the end effector never sinks into the ground" still holds;
     the count follows the geometric estimate from the first rebound's rise.
 """
+import functools
 import math
+import tomllib
 
 import numpy as np
 import pytest
 
 from cosim.build import ROOT
+from cosim.checks import REFERENCE_TIME_TOL
 from cosim.scenario import Scenario, load_module
 
 TRANSITION = ROOT / "scenarios" / "arm_transition_pdplus.toml"
 SELFADJUST = ROOT / "scenarios" / "arm_constraint_selfadjust.toml"
 COUNT = "the transition hits the ground: an accumulation of 23 located impacts, no more"
 GAP = "the end effector never sinks into the ground"
-TUBE_TIME_TOL = 1e-6      # cosim.checks' time_tol of a reference check that gives none
 
 
 def _reference(name):
     return np.genfromtxt(ROOT / "scenarios" / "reference" / name, delimiter=",", names=True, deletechars="")
 
 
-@pytest.mark.parametrize("name, yc", [("arm_circle.csv", 0.0), ("arm_circle_lifted.csv", 0.3)])
-def test_the_circle_references_are_the_closed_form(name, yc):
-    law = load_module(ROOT / "controllers" / "arm_pdplus.py").ArmPDPlus.parameters
-    ref = _reference(name)
-    t = ref["time"]
-    w = 2 * math.pi / law["P"]
-    assert t[0] == 0.0 and np.allclose(np.diff(t), 0.01, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(ref["arm.x"], law["xc"] + law["r"] * np.cos(w * t), rtol=0, atol=1e-15)
-    np.testing.assert_allclose(ref["arm.y"], yc + law["r"] * np.sin(w * t), rtol=0, atol=1e-15)
-    # linear interpolation between rows 0.01 s apart is exact to r w^2 (0.01 s)^2 / 8 = 4.9e-7 m,
-    # 400 times below the tightest tolerance that reads it (2e-4 m, arm_free_pdplus.toml's slotine_li)
-    assert law["r"] * w ** 2 * 0.01 ** 2 / 8 < 5e-7
-
-
+@functools.cache
 def _reference_checks():
     """(scenario file, variant, Scenario, check) of every reference check of every scenario."""
     out = []
@@ -54,7 +43,31 @@ def _reference_checks():
         for variant in [None] + Scenario(path).variants:
             sc = Scenario(path, variant)
             out += [(path.name, variant, sc, ch) for ch in sc.checks if ch["kind"] == "reference"]
-    return out
+    return tuple(out)
+
+
+# the circle's centre height: the block's default (on the ground line) and the lifted one of
+# arm_free_pdplus.toml, whose circle lies above the ground
+LIFTED_YC = tomllib.loads((ROOT / "scenarios" / "arm_free_pdplus.toml").read_text())["components"]["pd"]["parameters"]["yc"]
+
+
+@pytest.mark.parametrize("name, lifted", [("arm_circle.csv", False), ("arm_circle_lifted.csv", True)])
+def test_the_circle_references_are_the_closed_form(name, lifted):
+    law = load_module(ROOT / "controllers" / "arm_pdplus.py").ArmPDPlus.parameters
+    yc = LIFTED_YC if lifted else law["yc"]
+    ref = _reference(name)
+    t = ref["time"]
+    w = 2 * math.pi / law["P"]
+    dt = 0.01
+    assert t[0] == 0.0 and np.allclose(np.diff(t), dt, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(ref["arm.x"], law["xc"] + law["r"] * np.cos(w * t), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(ref["arm.y"], yc + law["r"] * np.sin(w * t), rtol=0, atol=1e-15)
+    # linear interpolation between rows dt apart is exact to r w^2 dt^2 / 8 (4.9e-7 m): at least a
+    # hundred times below the tightest tolerance of the checks that read the file
+    tols = [float(ch["tol"]) for *_, ch in _reference_checks() if ch["file"] == f"reference/{name}"]
+    interpolation = law["r"] * w ** 2 * dt ** 2 / 8
+    print(f"\n{name}: yc {yc} m, interpolation {interpolation:.2g} m, tightest tol {min(tols):.2g} m of {len(tols)} checks")
+    assert tols and interpolation <= min(tols) / 100
 
 
 def test_every_reference_covers_the_windows_that_read_it():
@@ -67,7 +80,7 @@ def test_every_reference_covers_the_windows_that_read_it():
     assert {"reference/arm_circle.csv", "reference/arm_circle_lifted.csv"} <= files
     for name, variant, sc, ch in checks:
         t = _reference(ch["file"].removeprefix("reference/"))["time"]
-        dt = ch.get("time_tol", TUBE_TIME_TOL)
+        dt = ch.get("time_tol", REFERENCE_TIME_TOL)
         lo, hi = max(sc.start, ch.get("after", sc.start) - dt), min(sc.stop, ch.get("before", sc.stop)) + dt
         print(f"{name} {variant or ''} '{ch.get('name', '')[:40]}': window [{lo:.6g}, {hi:.6g}] s, "
               f"{ch['file']} [{t[0]:.6g}, {t[-1]:.6g}] s")
