@@ -5,7 +5,8 @@ catch it) is applied alone to a scratch copy of the tracked tree; the FMUs are r
 (`cosim build`, into the copy's fmus/), the mutant's tests run (pytest, stopping at the first
 failure), the copy restored. A mutant is caught when its tests fail; one that breaks the build is
 caught by the build. Prints one line per mutant and the survivors; exit status 1 if any survived,
-2 if the list is bad. Not part of `make test`: `make mutate`, about a minute per mutant.
+2 if the list is bad or a mutant could not be judged (its tests not found or not collected). Not
+part of `make test`: `make mutate`, about a minute per mutant.
 
     .venv/bin/python tests/mutation/probe.py                 # every mutant
     .venv/bin/python tests/mutation/probe.py --only curvature  # those whose name contains it
@@ -40,6 +41,10 @@ def load_mutants(path: Path = MUTANTS) -> list[dict]:
         missing = [k for k in ("name", "file", "old", "new", "tests") if k not in m]
         if missing:
             raise SystemExit(f"probe: {where} lacks {', '.join(missing)}")
+        if not (isinstance(m["tests"], list) and m["tests"] and all(isinstance(t, str) for t in m["tests"])):
+            raise SystemExit(f"probe: {where} ({m['name']}): tests = {m['tests']!r} must be a non-empty list of test paths")
+        if m["old"] == m["new"]:
+            raise SystemExit(f"probe: {where} ({m['name']}): new is the same text as old")
         target = ROOT / m["file"]
         count = target.read_text().count(m["old"]) if target.is_file() else -1
         if count != 1:
@@ -60,6 +65,10 @@ def scratch_copy() -> Path:
     return copy
 
 
+class ProbeError(Exception):
+    """A mutant that could not be judged (its tests not found or not collected, the copy not made)."""
+
+
 def run(mutant: dict, copy: Path) -> tuple[bool, str]:
     """(caught, what caught it or why not) for one mutant applied to the copy, then undone."""
     target = copy / mutant["file"]
@@ -75,6 +84,9 @@ def run(mutant: dict, copy: Path) -> tuple[bool, str]:
         failed = [line.split(" - ")[0] for line in tests.stdout.splitlines() if line.startswith(("FAILED", "ERROR"))]
         if tests.returncode == 0:
             return False, f"{len(mutant['tests'])} test files pass"
+        if tests.returncode not in (1, 2):     # 4: a bad test path, 5: nothing collected: not a catch
+            raise ProbeError(f"pytest exited {tests.returncode} on {' '.join(mutant['tests'])}: "
+                             + ((tests.stdout + tests.stderr).strip().splitlines() or ["no output"])[-1])
         return True, failed[0] if failed else (tests.stdout.strip().splitlines() or ["pytest failed"])[-1]
     finally:
         target.write_text(original)
@@ -94,26 +106,39 @@ def main(argv=None) -> int:
     if not mutants:
         print(f"probe: no mutant's name contains {args.only!r}", file=sys.stderr)
         return 2
-    survivors, lock = [], threading.Lock()
+    if args.jobs < 1:
+        print(f"probe: --jobs {args.jobs}: must be a number of mutants at once, 1 or more", file=sys.stderr)
+        return 2
+    survivors, errors, lock = [], [], threading.Lock()
 
     def worker(queue: list[dict]) -> None:
-        """Takes mutants from the shared queue and runs each in this worker's own scratch copy."""
-        copy = scratch_copy()
+        """Takes mutants from the shared queue and runs each in this worker's own scratch copy; a
+        mutant that cannot be judged is an error, never a catch."""
+        copy = None
         try:
+            copy = scratch_copy()
             while True:
                 with lock:
                     if not queue:
                         return
                     m = queue.pop(0)
                 t0 = time.perf_counter()
-                caught, why = run(m, copy)
+                try:
+                    caught, why = run(m, copy)
+                    verdict = "caught  " if caught else "SURVIVED"
+                except (ProbeError, OSError, subprocess.SubprocessError) as err:
+                    caught, why, verdict = None, str(err), "ERROR   "
                 with lock:
-                    print(f"{'caught  ' if caught else 'SURVIVED'} [{time.perf_counter() - t0:4.0f} s] {m['name']}: {why}",
-                          flush=True)
-                    if not caught:
-                        survivors.append(m["name"])
+                    print(f"{verdict} [{time.perf_counter() - t0:4.0f} s] {m['name']}: {why}", flush=True)
+                    (errors if caught is None else survivors if not caught else []).append(m["name"])
+        except (OSError, subprocess.SubprocessError) as err:
+            with lock:
+                print(f"probe: a scratch copy of {ROOT} could not be made: {err}", file=sys.stderr)
+                errors.extend(m["name"] for m in queue)
+                queue.clear()
         finally:
-            shutil.rmtree(copy, ignore_errors=True)
+            if copy is not None:
+                shutil.rmtree(copy, ignore_errors=True)
 
     queue = list(mutants)
     threads = [threading.Thread(target=worker, args=(queue,)) for _ in range(max(1, min(args.jobs, len(mutants))))]
@@ -121,9 +146,10 @@ def main(argv=None) -> int:
         th.start()
     for th in threads:
         th.join()
-    print(f"{len(mutants) - len(survivors)} of {len(mutants)} mutants caught" +
-          (f"; survivors: {'; '.join(survivors)}" if survivors else ""))
-    return 1 if survivors else 0
+    print(f"{len(mutants) - len(survivors) - len(errors)} of {len(mutants)} mutants caught" +
+          (f"; survivors: {'; '.join(survivors)}" if survivors else "") +
+          (f"; not judged: {'; '.join(errors)}" if errors else ""))
+    return 2 if errors else 1 if survivors else 0
 
 
 if __name__ == "__main__":
