@@ -145,3 +145,22 @@ class SampledPush(Block):
         if t < self.t_on:
             return {"F": 0.0}
         return {"F": self.k_t * (t - self.t_on) - self.k_v * u["v"] + self.k_h * u["h"]}
+
+
+class SwitchedPush(SampledPush):
+    """SampledPush whose force steps up by c1 at its time event t_switch (by default inside the
+    ball's first flight after its impact at 0.45 s, off a 0.05 s grid)."""
+    parameters = {**SampledPush.parameters, "t_switch": 0.8123, "c1": 1.5}
+
+    def start(self, t):
+        self.c = 0.0
+
+    def output(self, t, u):
+        return {"F": super().output(t, u)["F"] + self.c}
+
+    def next_event(self, t):
+        return self.t_switch if t < self.t_switch else math.inf
+
+    def event(self, t, events, u):
+        if t >= self.t_switch:
+            self.c = self.c1

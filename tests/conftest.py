@@ -40,11 +40,13 @@ def other_ball_build(tmp_path_factory) -> dict[int, Path]:
 
 @pytest.fixture
 def open_fmu(fmus):
-    """open_fmu("BouncingBall") -> a fresh FMU instance, closed after the test."""
+    """open_fmu("BouncingBall") -> a fresh FMU instance, closed after the test; fmi=3 opens the
+    model's FMI 3.0 FMU."""
     opened = []
 
-    def _open(name, instance_name=None):
-        fmu = FMU(fmus[name], instance_name=instance_name)
+    def _open(name, instance_name=None, fmi=2):
+        path = fmus[name] if fmi == 2 else fmu_path(fmus[name].parent, name, fmi)
+        fmu = FMU(path, instance_name=instance_name)
         opened.append(fmu)
         return fmu
 
@@ -81,6 +83,39 @@ def ball_impact_time(k, e: float, h0: float, g: float = 9.81):
     sqrt(2 h0 / g), flight k after it lasting 2 e^k sqrt(2 h0 / g), so
     t_k = t_1 (1 + 2 e (1 - e^(k-1)) / (1 - e))."""
     return math.sqrt(2.0 * h0 / g) * (1.0 + 2.0 * e * (1.0 - e ** (k - 1)) / (1.0 - e))
+
+
+# the BouncingBall pushed by a block (drop_ball)
+H0, E, GBALL = 1.0, 0.8, 9.81
+
+
+def drop_ball(open_fmu, fmi=2, push=None, stop=2.0, step=0.05):
+    """BouncingBall (its FMI `fmi` FMU) dropped from H0, pushed by a block from its sampled h and v
+    (by default SampledPush: no force before 0.5 s, after the first impact at 0.45 s): the
+    master's Result and the block."""
+    from blocks import SampledPush
+    from cosim.components import BlockComponent, FMUComponent
+    from cosim.master import Connection, Master
+    push = push or SampledPush()
+    comps = {"ball": FMUComponent("ball", open_fmu("BouncingBall", fmi=fmi), {"h0": H0, "e": E, "g": GBALL}),
+             "push": BlockComponent("push", push)}
+    connections = [Connection("ball.h", "push.h", "connections[0]"), Connection("ball.v", "push.v", "connections[1]"),
+                   Connection("push.F", "ball.F", "connections[2]")]
+    master = Master(comps, connections, step, record=["ball.h", "ball.v", "ball.v_pre"])
+    return master.run(0.0, stop), push
+
+
+def kelvin_voigt_contact(omega, zeta, speed):
+    """A mass on a Kelvin-Voigt contact, delta'' + 2 zeta omega delta' + omega^2 delta = 0 (omega =
+    sqrt(k/m), zeta = c / (2 sqrt(k m))) from delta = 0, delta' = speed: (omega_d = omega
+    sqrt(1 - zeta^2), the duration T where the force k delta + c delta' is zero again, omega_d T =
+    atan2(2 zeta omega_d, omega (2 zeta^2 - 1)) (pi / omega undamped), the speed -delta'(T) it
+    leaves at, delta(T))."""
+    wd = omega * math.sqrt(1.0 - zeta ** 2)
+    T = math.atan2(2.0 * zeta * wd, omega * (2.0 * zeta ** 2 - 1.0)) / wd
+    decay = math.exp(-zeta * omega * T)
+    leaving = -speed * decay * (math.cos(wd * T) - zeta * omega / wd * math.sin(wd * T))
+    return wd, T, leaving, speed / wd * decay * math.sin(wd * T)
 
 
 def foreign_ball_scenario(fmi: int | None = None) -> str:

@@ -12,8 +12,8 @@ held force.
 The arm's end effector (TwoLinkArm, scenarios/arm_cyclic_pdplus.toml: 85 impacts on the ground
 under the PD+ supervisor): the row before each impact is the flight up to it (integrated here by
 scipy from the previous row under the torques that acted), the row after it Newton's frictionless
-impact law in the kinetic metric, written here from the arm's Lagrangian (model.toml: M(q), the
-ground's gap y(q) and its gradient row W):
+impact law in the kinetic metric, written from the arm's Lagrangian in tests/arm_mechanics.py
+(M(q), the ground's gap y(q) and its gradient row W):
     q'+ = q'- - (1 + e) M^-1 W^T (W q'-) / (W M^-1 W^T),  so  W q'+ = -e W q'-,
     J_t q'+ = J_t q'- - (1 + e) (J_t M^-1 W^T) (W q'-) / (W M^-1 W^T),
     T+ - T- = -(1 - e^2)/2 (W q'-)^2 / (W M^-1 W^T),
@@ -23,50 +23,31 @@ rise less than zeno_gap, the kernel sums the remaining bounces (a geometric seri
 normal velocity to 0) and holds the contact, reported closed at the accumulation point.
 """
 import math
-import tomllib
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
 
-from blocks import SampledPush
+from arm_mechanics import E_N, frictionless_impact, flight, mass, potential, tip, tip_jacobian
+from blocks import SampledPush, SwitchedPush
+from conftest import E, GBALL, H0, drop_ball
 from cosim.build import ROOT
 from cosim.contract import Event, EventKind
 from cosim.scenario import Scenario
-from test_event_points import E, GBALL, G_ARM, L1, L2, M1, M2, arm_mass, arm_rhs, drop_ball, tip, tip_jacobian
 
 # ---------------------------------------------------------------- a block's output on both rows
 
 K_T, K_V, K_H, T_ON = (SampledPush.parameters[k] for k in ("k_t", "k_v", "k_h", "t_on"))
-T_SWITCH, C1 = 0.8123, 1.5        # inside the first flight after the impact at 0.45 s, off the 0.05 s grid
+T_SWITCH, C1 = (SwitchedPush.parameters[k] for k in ("t_switch", "c1"))   # inside the first flight after the impact at 0.45 s
 
 
-class SwitchedPush(SampledPush):
-    """SampledPush whose force steps up by c1 at its time event t_switch."""
-    parameters = {**SampledPush.parameters, "t_switch": T_SWITCH, "c1": C1}
-
-    def start(self, t):
-        self.c = 0.0
-
-    def output(self, t, u):
-        return {"F": super().output(t, u)["F"] + self.c}
-
-    def next_event(self, t):
-        return self.t_switch if t < self.t_switch else math.inf
-
-    def event(self, t, events, u):
-        if t >= self.t_switch:
-            self.c = self.c1
-
-
-def push_law(t, h, v):
-    """The force of SwitchedPush at t from the inputs (h, v): 0 before t_on, then
-    k_t (t - t_on) - k_v v + k_h h, and c1 more from t_switch on."""
-    return (0.0 if t < T_ON else K_T * (t - T_ON) - K_V * v + K_H * h) + (C1 if t >= T_SWITCH else 0.0)
+def push_law(t, h, v, switched=True):
+    """The force of SampledPush at t from the inputs (h, v): 0 before t_on, then
+    k_t (t - t_on) - k_v v + k_h h; SwitchedPush's (`switched`) c1 more from t_switch on."""
+    return (0.0 if t < T_ON else K_T * (t - T_ON) - K_V * v + K_H * h) + (C1 if switched and t >= T_SWITCH else 0.0)
 
 
 @pytest.mark.parametrize("fmi", [2, 3])
-def test_a_blocks_output_before_and_after_its_time_event(fmus, fmi):
+def test_a_blocks_output_before_and_after_its_time_event(open_fmu, fmi):
     """At t_switch (a time event of the block, the ball in flight): two rows; the one before shows
     the force the block held since the grid point before (its law there, from the inputs sampled at
     the point before that) and the ball's flight under it, v = v_j + (F - g) tau,
@@ -77,7 +58,7 @@ def test_a_blocks_output_before_and_after_its_time_event(fmus, fmi):
     # disabled: its law at t_switch, k_t (t_switch - t_j) away), if the block's output after the
     # event is not computed again from the post-event inputs (the output computed before its
     # reaction: no c1), or if an exchange precedes the row before (ball.F there is the new force)
-    r, _ = drop_ball(fmus, fmi, SwitchedPush())
+    r, _ = drop_ball(open_fmu, fmi, SwitchedPush())
     assert Event(T_SWITCH, "push", EventKind.TIME) in r.events
     at = np.flatnonzero(r.time == T_SWITCH)
     assert list(r.side[at]) == [-1, 1] and list(r.held[at]) == [True, False]
@@ -107,73 +88,68 @@ def test_a_blocks_output_before_and_after_its_time_event(fmus, fmi):
 
 
 @pytest.mark.parametrize("fmi", [2, 3])
-def test_a_blocks_output_before_and_after_each_impact(fmus, fmi):
-    """At every impact of the ball pushed by SwitchedPush: the row before shows the force held
-    since the previous point (the law there, from the inputs sampled at the point before), the row
-    after the law at the impact from the post-impact ball, h = 0 and v = -e v_pre (Newton's law),
-    v_pre being the flight's: -sqrt(2 g h0) at the first impact, then the closed form of the flight
-    under the held forces from the previous impact's row after."""
-    # fails if the row before shows the block's output at the impact (held-outputs branch disabled),
-    # the post-impact velocity (the master's row without the struck plant, the kernel's v_pre taken
-    # after the impact, an FMI 3.0 snapshot lost or read after event mode), or if the block's output
-    # after it comes from the pre-impact inputs
-    r, _ = drop_ball(fmus, fmi, SwitchedPush())
-    impacts = r.event_times("ball")
+@pytest.mark.parametrize("push", [SampledPush, SwitchedPush])
+def test_both_rows_of_each_ball_impact(open_fmu, push, fmi):
+    """At every located impact of the ball pushed by the block, as FMI 2.0 (rolled back and stepped
+    to it: 3 rollbacks) and as FMI 3.0 (returning early: the values read before event mode, none):
+    the row before shows the flight's v_pre in closed form (-sqrt(2 g h0) at the first, at
+    t = sqrt(2 h0 / g), then the flight under the forces held over each step from the previous
+    impact's row after), the force the block held since the previous point (its law there, from
+    the inputs sampled at the point before) and every input as on the previous row; the row after
+    shows h = 0, v = -e v_pre (Newton's law), the block's inputs equal to the ball's outputs and the
+    block's law at the impact from the post-impact ball."""
+    # fails if the master records the row before an event without the pre-impact velocities
+    # (self._row(set(), rows[-1]): v there is -e v_pre; the kernel's v_pre taken after the impact),
+    # without the held-outputs branch for blocks (push.F there is the block's law at the impact,
+    # k_t (t_ev - t_prev) away from what it held), or exchanges before that row (push.v there is
+    # the post-impact velocity), if the block's output after it comes from the pre-impact inputs;
+    # as FMI 3.0 also if the values before the event are not kept (pre_reader reading the current
+    # ones) or are read after fmi3EnterEventMode's update (v there is -e v_pre)
+    switched = push is SwitchedPush
+    r, _ = drop_ball(open_fmu, fmi, push())
+    assert r.rollbacks == (0 if fmi == 3 else 3)
+    impacts = r.event_times("ball", EventKind.IMPACT)
     assert len(impacts) == 3
     F, h, v = r["push.F"], r["ball.h"], r["ball.v"]
-    worst = dict.fromkeys(("held", "v_pre", "law_after"), 0.0)
+    worst = dict.fromkeys(("t1", "held", "v_pre", "h", "newton", "law_after"), 0.0)
     for k, t in enumerate(impacts):
         at = np.flatnonzero(r.time == t)
-        assert list(r.side[at]) == [-1, 1]
+        assert list(r.side[at]) == [-1, 1] and list(r.held[at]) == [True, False]
         before, after = at
         prev = before - 1
-        assert r.side[prev] == 0
+        assert r.time[prev] < t and r.side[prev] == 0
+        # before: what the block held (its law at the previous point), the inputs that acted
         assert F[before] == F[prev] and r["ball.F"][before] == F[prev]
-        worst["held"] = max(worst["held"], abs(F[prev] - push_law(r.time[prev], h[prev - 1], v[prev - 1])))
+        for name in ("push.h", "push.v", "ball.F"):
+            assert r[name][before] == r[name][prev], name
+        worst["held"] = max(worst["held"], abs(F[prev] - push_law(r.time[prev], h[prev - 1], v[prev - 1], switched)))
+        if t > T_ON:         # the held-outputs branch matters: the block's law at the impact is not what it held
+            assert abs(F[before] - push_law(t, h[prev], v[prev], switched)) > 1e-3
+        # the pre-impact velocity in closed form: free fall to the first impact, then the flight
+        # from the previous impact's row after under the recorded force, held over each step (m = 1)
         if k == 0:
-            v_pre = -math.sqrt(2 * GBALL * 1.0)
-        else:       # the flight from the previous impact, the force held over each step
+            worst["t1"] = abs(t - math.sqrt(2 * H0 / GBALL))
+            v_pre = -math.sqrt(2 * GBALL * H0)
+        else:
             start = np.flatnonzero(r.time == impacts[k - 1])[-1]
-            v_pre = v[start] + sum((F[j] - GBALL) * (r.time[j + 1] - r.time[j]) for j in range(start, before))
+            v_pre = v[start] + sum((r["ball.F"][j] - GBALL) * (r.time[j + 1] - r.time[j]) for j in range(start, before))
+        assert v_pre < -1.0
         worst["v_pre"] = max(worst["v_pre"], abs(v[before] - v_pre))
-        assert abs(h[after]) <= 1e-15 and abs(v[after] + E * v_pre) <= 1e-14
-        worst["law_after"] = max(worst["law_after"], abs(F[after] - push_law(t, 0.0, -E * v_pre)))
-        if t > T_ON:         # the output the block held is not its law at the impact
-            assert abs(F[before] - push_law(t, h[prev], v[prev])) > 1e-3
-    print(f"\nFMI {fmi}: " + ", ".join(f"{k} {x:.3g}" for k, x in worst.items()))
-    # measured: 0, 8.9e-16 m/s, 6.7e-16 N
-    assert worst["held"] <= 1e-15 and worst["v_pre"] <= 1e-14 and worst["law_after"] <= 1e-14
+        # after: on the ground, Newton's law, the block's inputs the ball's outputs, its law from them
+        worst["h"] = max(worst["h"], abs(h[after]))
+        worst["newton"] = max(worst["newton"], abs(v[after] + E * v_pre))
+        assert r["push.h"][after] == h[after] and r["push.v"][after] == v[after]
+        worst["law_after"] = max(worst["law_after"], abs(F[after] - push_law(t, 0.0, -E * v_pre, switched)))
+    print(f"\nFMI {fmi}, {push.__name__}: " + ", ".join(f"{k} {x:.3g}" for k, x in worst.items()))
+    # measured (SampledPush, SwitchedPush): 5.6e-17 s; 0 N; 8.9e-16 m/s; 2.8e-16, 1.3e-16 m;
+    # 4.4e-16, 1.3e-15 m/s; 2.2e-16, 6.7e-16 N (velocities of 3-4 m/s, forces of 1-3 N: a few ulps)
+    assert worst["t1"] <= 1e-15 and worst["held"] <= 1e-15 and worst["v_pre"] <= 1e-14
+    assert worst["h"] <= 1e-15 and worst["newton"] <= 1e-14 and worst["law_after"] <= 1e-14
 
 
 # ---------------------------------------------------------------- the arm's end effector
 
-E_N = next(p["start"] for p in tomllib.loads((ROOT / "plant_src" / "two_link_arm" / "model.toml").read_text())["parameters"]
-           if p["name"] == "en")       # model.toml's e_n (0.7), which arm_cyclic_pdplus keeps
 ARM_IMPACTS, ACCUMULATIONS = 85, 4     # of the run, each accumulation ended by one plastic impact
-
-
-def potential(q):
-    """V(q) of the two links (masses at their middles)."""
-    return G_ARM * (M1 * L1 / 2 * math.sin(q[0]) + M2 * (L1 * math.sin(q[0]) + L2 / 2 * math.sin(q[0] + q[1])))
-
-
-def frictionless_impact(q, v_minus, e):
-    """Newton's law on the ground alone, in the kinetic metric: (q'+, the tangential tip velocity
-    after it, the kinetic energy it takes away)."""
-    J = tip_jacobian(q)
-    W, J_t = J[1], J[0]
-    Mi = np.linalg.inv(arm_mass(q))
-    delassus = W @ Mi @ W
-    v_plus = v_minus - (1 + e) * Mi @ W * (W @ v_minus) / delassus
-    tangential = J_t @ v_minus - (1 + e) * (J_t @ Mi @ W) * (W @ v_minus) / delassus
-    return v_plus, tangential, (1 - e * e) / 2 * (W @ v_minus) ** 2 / delassus
-
-
-def flight(q, v, tau, t0, t1):
-    """The arm in free flight under constant torques from (q, v) at t0 to t1: (q, v) then."""
-    sol = solve_ivp(lambda t, y: np.r_[y[2:], np.linalg.solve(arm_mass(y[:2]), arm_rhs(y[:2], y[2:], tau))],
-                    (t0, t1), np.r_[q, v], method="DOP853", rtol=1e-13, atol=1e-15)
-    return sol.y[:2, -1], sol.y[2:, -1]
 
 
 @pytest.fixture(scope="module", params=[None, "fmi3"])
@@ -247,7 +223,7 @@ def test_both_rows_of_each_arm_impact_obey_the_frictionless_impact_law(arm_run):
         q_after, v_plus = joint(r, after)
         assert np.array_equal(q_after, q)
         law, tangential, loss = frictionless_impact(q, v_minus, e)
-        J, M = tip_jacobian(q), arm_mass(q)
+        J, M = tip_jacobian(q), mass(q)
         kinetic_minus, kinetic_plus = 0.5 * v_minus @ M @ v_minus, 0.5 * v_plus @ M @ v_plus
         worst["q'+"] = max(worst["q'+"], np.max(np.abs(v_plus - law)))
         worst["W q'+"] = max(worst["W q'+"], abs(J[1] @ v_plus + e * J[1] @ v_minus))
