@@ -19,7 +19,7 @@ import numpy as np
 from cosim.build import ROOT
 from cosim.scenario import Scenario
 
-from test_two_link_arm import joint_inertia, task_jacobian
+from arm_mechanics import mass, tip_jacobian
 
 GAMMA1, X_W, H = 8.0, 0.75, 1e-3
 
@@ -37,8 +37,8 @@ def test_the_corner_has_a_kinetic_angle_of_at_most_a_right_angle(fmus):
     r = _run()
     th1, th2 = r["arm.theta1"][-1], r["arm.theta2"][-1]       # the arm on the corner
     assert abs(r["arm.y"][-1]) < 1e-12 and abs(r["arm.x"][-1] - X_W) < 1e-12
-    J = task_jacobian(th1, th2)
-    Minv = J @ np.linalg.inv(joint_inertia(th2)) @ J.T          # M_t^-1 = J M_theta^-1 J^T
+    J = tip_jacobian((th1, th2))[::-1]                          # d(y, x)/d(theta1, theta2)
+    Minv = J @ np.linalg.inv(mass((th1, th2))) @ J.T            # M_t^-1 = J M_theta^-1 J^T
     n1, n2 = np.array([1.0, 0.0]), np.array([0.0, -1.0])
     cos = n1 @ Minv @ n2 / np.sqrt((n1 @ Minv @ n1) * (n2 @ Minv @ n2))
     assert cos < 0                                               # angle between normals > pi/2

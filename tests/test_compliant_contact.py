@@ -22,6 +22,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.special import beta
 
+from conftest import kelvin_voigt_contact
 from cosim.contract import CONTACT_LAWS, EventKind
 from cosim.components import FMUComponent
 from cosim.master import Master, simulate_plant
@@ -52,14 +53,9 @@ def rebound(r):
 
 
 def kv_closed_form(k, c):
-    omega = np.sqrt(k / MU)
-    zeta = c / (2 * np.sqrt(k * MU))
-    wd = omega * np.sqrt(1 - zeta ** 2)
-    if c == 0:
-        return np.pi / omega, 1.0
-    T = np.arctan2(2 * zeta * wd, omega * (2 * zeta ** 2 - 1)) / wd  # cot(wd T) = omega (2 zeta^2 - 1) / (2 zeta wd)
-    ddelta = V0 * np.exp(-zeta * omega * T) * (np.cos(wd * T) - zeta * omega / wd * np.sin(wd * T))
-    return T, -ddelta / V0
+    """(the contact's duration T, the restitution it acts as: its leaving speed over V0)."""
+    _, T, leaving, _ = kelvin_voigt_contact(np.sqrt(k / MU), c / (2 * np.sqrt(k * MU)), V0)
+    return T, leaving / V0
 
 
 @pytest.mark.parametrize("k", [1e4, 1e6, 1e8])

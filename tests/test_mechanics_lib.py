@@ -18,7 +18,7 @@ from cosim.fmu import FMU, FMUError
 from cosim.spec import load_spec
 from cosim.mechanics import Mechanics
 from test_spec_types import probe_ball
-from test_two_link_arm import joint_inertia
+from arm_mechanics import LINKS, mass, potential
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -84,14 +84,13 @@ def test_two_link_arm_gaps_against_their_finite_differences(state):
 
 @pytest.mark.parametrize("state", [(0.9, -1.6, 0.3, -0.2), (0.4, 1.1, -1.0, 2.0)])
 def test_two_link_arm_forces_are_its_lagrangian(state):
-    """M(q) is test_two_link_arm's joint inertia; with g = 0, F - tau = -C(q, v) v from the
+    """M(q) is tests/arm_mechanics.py's; with g = 0, F - tau = -C(q, v) v from the
     Christoffel symbols of M's own finite differences, Gamma_ijk = 1/2 (dM_ij/dq_k + dM_ik/dq_j
     - dM_jk/dq_i); at rest with gravity, F - tau = -dV/dq of the potential
     V = g (m1 l1/2 sin th1 + m2 (l1 sin th1 + l2/2 sin(th1 + th2))) by differences."""
-    import test_two_link_arm as arm
     q, v, tau = np.array(state[:2]), np.array(state[2:]), np.array([0.3, -0.9])
-    mech = Mechanics("TwoLinkArm", {**{k: arm.P[k] for k in arm.P}, "g": 0.0})
-    np.testing.assert_allclose(mech.evaluate(0.0, q, v).M, joint_inertia(q[1]), rtol=0, atol=1e-15)
+    mech = Mechanics("TwoLinkArm", {**LINKS, "g": 0.0})
+    np.testing.assert_allclose(mech.evaluate(0.0, q, v).M, mass(q), rtol=0, atol=1e-15)
     h = 1e-6
     dM = [(mech.evaluate(0.0, q + h * e, v).M - mech.evaluate(0.0, q - h * e, v).M) / (2 * h) for e in np.eye(2)]
     Cv = np.array([sum(0.5 * (dM[k][i, j] + dM[j][i, k] - dM[i][j, k]) * v[j] * v[k]
@@ -100,10 +99,7 @@ def test_two_link_arm_forces_are_its_lagrangian(state):
     assert np.abs(Cv).max() > 0.01
     g = 9.81
     mech.set("g", g)
-    P = arm.P
-    V = lambda th: g * (P["m1"] * P["l1"] / 2 * np.sin(th[0])
-                        + P["m2"] * (P["l1"] * np.sin(th[0]) + P["l2"] / 2 * np.sin(th[0] + th[1])))
-    dV = np.array([(V(q + h * e) - V(q - h * e)) / (2 * h) for e in np.eye(2)])
+    dV = np.array([(potential(q + h * e, g) - potential(q - h * e, g)) / (2 * h) for e in np.eye(2)])
     np.testing.assert_allclose(mech.evaluate(0.0, q, np.zeros(2), tau).F - tau, -dV, rtol=0, atol=1e-8)
 
 

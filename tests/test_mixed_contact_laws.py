@@ -28,6 +28,7 @@ import math
 import numpy as np
 import pytest
 
+from conftest import kelvin_voigt_contact
 from cosim.build import ROOT, fmu_path
 from cosim.components import FMUComponent
 from cosim.contract import CONTACT_LAWS, EventKind
@@ -52,11 +53,7 @@ RECORD = [f"{x}{j + 1}" for x in ("q", "v", "gap_c", "impulse_c", "lambda_c") fo
 
 def kelvin_voigt(j):
     """(omega_d, the contact's duration T, the speed -delta'(T) it leaves at, delta(T)) of contact j."""
-    wd = OMEGA * math.sqrt(1.0 - ZETA[j] ** 2)
-    T = math.atan2(2.0 * ZETA[j] * wd, OMEGA * (2.0 * ZETA[j] ** 2 - 1.0)) / wd
-    decay = math.exp(-ZETA[j] * OMEGA * T)
-    leaving = -SPEED[j] * decay * (math.cos(wd * T) - ZETA[j] * OMEGA / wd * math.sin(wd * T))
-    return wd, T, leaving, SPEED[j] / wd * decay * math.sin(wd * T)
+    return kelvin_voigt_contact(OMEGA, ZETA[j], SPEED[j])
 
 
 def gap_motion(j, t, after):

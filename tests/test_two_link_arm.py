@@ -6,26 +6,9 @@ tangential coordinate (eq. 36)."""
 import numpy as np
 import pytest
 
+from arm_mechanics import LINKS as P, mass, potential, tip_jacobian
 from cosim.fmu import FMUError
 from cosim.master import simulate_plant
-
-P = dict(l1=0.5, l2=0.5, m1=1.0, m2=1.0, I1=1.0, I2=1.0)
-
-
-def joint_inertia(t2):
-    l1, l2, m1, m2, I1, I2 = (P[k] for k in ("l1", "l2", "m1", "m2", "I1", "I2"))
-    M22 = I2 + m2 * l2 ** 2 / 4
-    M12 = M22 + m2 * l1 * l2 * np.cos(t2) / 2
-    M11 = m1 * l1 ** 2 / 4 + I1 + I2 + m2 * (l1 ** 2 + l2 ** 2 / 4 + l1 * l2 * np.cos(t2))
-    return np.array([[M11, M12], [M12, M22]])
-
-
-def task_jacobian(t1, t2):
-    """d(y, x)/d(theta1, theta2): the coordinates q = (y, x) of Sec. 5, normal first."""
-    l1, l2 = P["l1"], P["l2"]
-    a = t1 + t2
-    return np.array([[l1 * np.cos(t1) + l2 * np.cos(a), l2 * np.cos(a)],
-                     [-l1 * np.sin(t1) - l2 * np.sin(a), -l2 * np.sin(a)]])
 
 
 def test_the_falling_arm_conserves_energy_with_elastic_impacts(open_fmu):
@@ -37,13 +20,11 @@ def test_the_falling_arm_conserves_energy_with_elastic_impacts(open_fmu):
     assert r["impacts"][-1] >= 1
     assert np.ptp(r["energy"]) / abs(r["energy"][0]) < 1e-9
     assert r["y"].min() > -1e-12
-    # and the FMU's energy output is the energy of the state, computed here on its own: kinetic
-    # 1/2 w^T M(theta2) w, potential g (m1 l1/2 sin th1 + m2 (l1 sin th1 + l2/2 sin(th1 + th2)))
-    th1, th2, w1, w2 = (r[n] for n in ("theta1", "theta2", "omega1", "omega2"))
-    kinetic = np.array([0.5 * w @ joint_inertia(t2) @ w for t2, w in zip(th2, np.c_[w1, w2])])
-    potential = 9.8 * (P["m1"] * P["l1"] / 2 * np.sin(th1)
-                       + P["m2"] * (P["l1"] * np.sin(th1) + P["l2"] / 2 * np.sin(th1 + th2)))
-    np.testing.assert_allclose(r["energy"], kinetic + potential, rtol=0, atol=1e-12)
+    # and the FMU's energy output is the energy of the state, computed on its own (tests/arm_mechanics.py):
+    # kinetic 1/2 w^T M(theta2) w, potential g (m1 l1/2 sin th1 + m2 (l1 sin th1 + l2/2 sin(th1 + th2)))
+    q, w = np.c_[r["theta1"], r["theta2"]], np.c_[r["omega1"], r["omega2"]]
+    kinetic = np.array([0.5 * wi @ mass(qi) @ wi for qi, wi in zip(q, w)])
+    np.testing.assert_allclose(r["energy"], kinetic + np.array([potential(qi) for qi in q]), rtol=0, atol=1e-12)
     assert np.ptp(kinetic) > 0.1                     # the energy moves between the two forms
 
 
@@ -56,13 +37,13 @@ def test_impact_loses_the_energy_of_eq_4_and_jumps_the_tangent_as_eq_36(open_fmu
     t1, t2 = r["theta1"][i], r["theta2"][i]
     pre = np.array([r["omega1_pre"][i], r["omega2_pre"][i]])
     post = np.array([r["omega1"][i], r["omega2"][i]])
-    M = joint_inertia(t2)
+    M = mass((t1, t2))
     dq = post - pre
     dT = 0.5 * post @ M @ post - 0.5 * pre @ M @ pre
     # eq. (4): T+ - T- = -1/2 (1 - e)/(1 + e) dq^T M dq
     assert abs(dT + 0.5 * (1 - en) / (1 + en) * dq @ M @ dq) < 1e-12
     # eq. (36) in q = (y, x): M_task = J^-T M J^-1; dy' = -(1 + e) y'-, dx' = (1 + e) M22^-1 M12 y'-
-    J = task_jacobian(t1, t2)
+    J = tip_jacobian((t1, t2))[::-1]         # d(y, x)/d(theta1, theta2): q = (y, x) of Sec. 5, normal first
     Jinv = np.linalg.inv(J)
     Mt = Jinv.T @ M @ Jinv
     yd_pre, xd_pre = J @ pre
