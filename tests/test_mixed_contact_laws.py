@@ -29,7 +29,7 @@ import numpy as np
 import pytest
 
 from conftest import kelvin_voigt_contact
-from cosim.build import ROOT, fmu_path
+from cosim.build import fmu_path
 from cosim.components import FMUComponent
 from cosim.contract import CONTACT_LAWS, EventKind
 from cosim.fmu import FMU
@@ -89,8 +89,9 @@ def allowed(t):
     return np.where(integrated, INTEGRATED_GAP, EXACT_GAP), np.where(integrated, INTEGRATED_SPEED, EXACT_SPEED)
 
 
-def run(fmi):
-    """The plant through the master, both rows of every event recorded."""
+def run(fmus, fmi):
+    """The plant (its FMI `fmi` FMU of the `fmus` fixture's build) through the master, both rows of
+    every event recorded."""
     parameters = {}
     for j in range(N):
         i = j + 1
@@ -98,7 +99,7 @@ def run(fmi):
                            f"law{i}": LAW["rigid"] if RIGID[j] else LAW["Kelvin-Voigt"]})
         if not RIGID[j]:
             parameters.update({f"stiffness{i}": STIFFNESS[j], f"damping{i}": DAMPING[j]})
-    with FMU(fmu_path(ROOT / "fmus", "LinearProbe", fmi)) as fmu:
+    with FMU(fmu_path(fmus["LinearProbe"].parent, "LinearProbe", fmi)) as fmu:
         master = Master({"plant": FMUComponent("plant", fmu, parameters)}, [], STEP,
                         record=[f"plant.{name}" for name in RECORD])
         return master.run(0.0, STOP)
@@ -126,7 +127,7 @@ def errors(dz, dw, gap_bound):
 @pytest.fixture(scope="module")
 def runs(fmus):
     """FMI version -> the run (the `fmus` fixture builds LinearProbe)."""
-    return {fmi: run(fmi) for fmi in (2, 3)}
+    return {fmi: run(fmus, fmi) for fmi in (2, 3)}
 
 
 @pytest.mark.parametrize("fmi", [2, 3])
