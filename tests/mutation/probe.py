@@ -1,7 +1,7 @@
 """The mutation probe: does the suite catch the bugs of tests/mutation/mutants.toml?
 
 Each mutant (a file, a text that occurs in it exactly once, its replacement, the tests that should
-catch it) is applied alone to a scratch copy of the tracked tree; the FMUs are rebuilt there
+catch it) is applied alone to a scratch copy of the last commit; the FMUs are rebuilt there
 (`cosim build`, into the copy's fmus/), the mutant's tests run (pytest, stopping at the first
 failure), the copy restored. A mutant is caught when its tests fail; one that breaks the build is
 caught by the build. Prints one line per mutant and the survivors; exit status 1 if any survived,
@@ -54,14 +54,12 @@ def load_mutants(path: Path = MUTANTS) -> list[dict]:
 
 
 def scratch_copy() -> Path:
-    """The tracked files, copied into a temporary folder (the build's output and caches are not)."""
-    files = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True).stdout.split(b"\0")
+    """The last commit's files (``git archive HEAD``), in a temporary folder: what is committed is
+    what is probed, whatever the working tree holds meanwhile (the build's output and caches are
+    not in it)."""
     copy = Path(tempfile.mkdtemp(prefix="cosim-mutate-"))
-    for f in filter(None, files):
-        src, dst = ROOT / f.decode(), copy / f.decode()
-        if src.is_file():
-            dst.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(src, dst)
+    archive = subprocess.run(["git", "archive", "--format=tar", "HEAD"], cwd=ROOT, capture_output=True, check=True)
+    subprocess.run(["tar", "-x", "-C", str(copy)], input=archive.stdout, capture_output=True, check=True)
     return copy
 
 
