@@ -5,8 +5,9 @@ catch it) is applied alone to a scratch copy of the last commit; the FMUs are re
 (`cosim build`, into the copy's fmus/), the mutant's tests run (pytest, stopping at the first
 failure), the copy restored. A mutant is caught when its tests fail; one that breaks the build is
 caught by the build. Prints one line per mutant and the survivors; exit status 1 if any survived,
-2 if the list is bad or a mutant could not be judged (its tests not found or not collected). Not
-part of `make test`: `make mutate`, about a minute per mutant.
+2 if the list is bad or a mutant could not be judged (its tests not found or not collected; this
+wins over 1), 130 if interrupted. Each copy must build unmutated first. Not part of `make test`:
+`make mutate`, about a minute per mutant.
 
     .venv/bin/python tests/mutation/probe.py                 # every mutant
     .venv/bin/python tests/mutation/probe.py --only curvature  # those whose name contains it
@@ -63,26 +64,36 @@ def scratch_copy() -> Path:
     return copy
 
 
+TIMEOUT = 1800   # s for one build or one mutant's tests: a mutant that makes a plant loop is not judged
+
+
 class ProbeError(Exception):
-    """A mutant that could not be judged (its tests not found or not collected, the copy not made)."""
+    """A mutant that could not be judged: its text not once in the copy, its tests not found, not
+    collected or not imported, a build or test run past TIMEOUT."""
+
+
+def build(copy: Path, env: dict) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "cosim", "build"], cwd=copy, env=env, capture_output=True, text=True,
+                          timeout=TIMEOUT)
 
 
 def run(mutant: dict, copy: Path) -> tuple[bool, str]:
     """(caught, what caught it or why not) for one mutant applied to the copy, then undone."""
     target = copy / mutant["file"]
     original = target.read_text()
+    if original.count(mutant["old"]) != 1:      # the last commit differs from the working tree there
+        raise ProbeError(f"its text occurs {original.count(mutant['old'])} times in the last commit's {mutant['file']}")
     target.write_text(original.replace(mutant["old"], mutant["new"]))
     env = {**os.environ, "PYTHONPATH": str(copy)}
     try:
-        build = subprocess.run([sys.executable, "-m", "cosim", "build"], cwd=copy, env=env, capture_output=True, text=True)
-        if build.returncode:
+        if build(copy, env).returncode:        # the copy built unmutated (worker): the mutant broke it
             return True, "the build fails"
         tests = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", *mutant["tests"]],
-                               cwd=copy, env=env, capture_output=True, text=True)
+                               cwd=copy, env=env, capture_output=True, text=True, timeout=TIMEOUT)
         failed = [line.split(" - ")[0] for line in tests.stdout.splitlines() if line.startswith(("FAILED", "ERROR"))]
         if tests.returncode == 0:
             return False, f"{len(mutant['tests'])} test files pass"
-        if tests.returncode not in (1, 2):     # 4: a bad test path, 5: nothing collected: not a catch
+        if tests.returncode != 1:     # 2: not collected or imported, 4: a bad test path, 5: no test: not a catch
             raise ProbeError(f"pytest exited {tests.returncode} on {' '.join(mutant['tests'])}: "
                              + ((tests.stdout + tests.stderr).strip().splitlines() or ["no output"])[-1])
         return True, failed[0] if failed else (tests.stdout.strip().splitlines() or ["pytest failed"])[-1]
@@ -107,7 +118,8 @@ def main(argv=None) -> int:
     if args.jobs < 1:
         print(f"probe: --jobs {args.jobs}: must be a number of mutants at once, 1 or more", file=sys.stderr)
         return 2
-    survivors, errors, lock = [], [], threading.Lock()
+    survivors, errors, lock, stopping = [], [], threading.Lock(), threading.Event()
+    copies = []        # every scratch copy made, removed at the end whatever happened
 
     def worker(queue: list[dict]) -> None:
         """Takes mutants from the shared queue and runs each in this worker's own scratch copy; a
@@ -115,9 +127,15 @@ def main(argv=None) -> int:
         copy = None
         try:
             copy = scratch_copy()
+            with lock:
+                copies.append(copy)
+            built = build(copy, {**os.environ, "PYTHONPATH": str(copy)})
+            if built.returncode:
+                raise subprocess.SubprocessError("the last commit does not build: "
+                                                 + ((built.stdout + built.stderr).strip().splitlines() or ["?"])[-1])
             while True:
                 with lock:
-                    if not queue:
+                    if not queue or stopping.is_set():
                         return
                     m = queue.pop(0)
                 t0 = time.perf_counter()
@@ -127,11 +145,13 @@ def main(argv=None) -> int:
                 except (ProbeError, OSError, subprocess.SubprocessError) as err:
                     caught, why, verdict = None, str(err), "ERROR   "
                 with lock:
+                    if stopping.is_set():        # interrupted: the children were too, no verdict
+                        return
                     print(f"{verdict} [{time.perf_counter() - t0:4.0f} s] {m['name']}: {why}", flush=True)
                     (errors if caught is None else survivors if not caught else []).append(m["name"])
         except (OSError, subprocess.SubprocessError) as err:
             with lock:
-                print(f"probe: a scratch copy of {ROOT} could not be made: {err}", file=sys.stderr)
+                print(f"probe: a scratch copy of the last commit could not be made or built: {err}", file=sys.stderr)
                 errors.extend(m["name"] for m in queue)
                 queue.clear()
         finally:
@@ -142,8 +162,20 @@ def main(argv=None) -> int:
     threads = [threading.Thread(target=worker, args=(queue,)) for _ in range(max(1, min(args.jobs, len(mutants))))]
     for th in threads:
         th.start()
-    for th in threads:
-        th.join()
+    try:
+        for th in threads:
+            th.join()
+    except KeyboardInterrupt:       # the workers end after their current mutant (its children were interrupted too)
+        stopping.set()
+        with lock:
+            queue.clear()
+        for th in threads:
+            th.join()
+        print("probe: interrupted; no summary", file=sys.stderr)
+        return 130
+    finally:
+        for copy in copies:
+            shutil.rmtree(copy, ignore_errors=True)
     print(f"{len(mutants) - len(survivors) - len(errors)} of {len(mutants)} mutants caught" +
           (f"; survivors: {'; '.join(survivors)}" if survivors else "") +
           (f"; not judged: {'; '.join(errors)}" if errors else ""))
