@@ -109,8 +109,8 @@ class Component(abc.ABC):
 
     def held_until_events(self, names: list[str]) -> list[int]:
         """The positions in `names` of the variables that :meth:`pre_reader` cannot read just before
-        an event and that hold, up to it, the value of the previous sample: discrete ones, which
-        change only at events. None here."""
+        an event and that hold, up to it, the value of the previous sample when the component had
+        no other event since: discrete ones, which change only at events. None here."""
         return []
 
     def step_on(self, t: float, h: float) -> StepReport:

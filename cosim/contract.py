@@ -31,10 +31,13 @@ The pre-event convention (FMI 2.0): at an impact the kernel keeps the velocities
 the outputs ``<v>_pre`` (:data:`PRE_SUFFIX`), and gives each of the plant's own outputs (functions of
 q and v: an end effector's velocity, an energy) a ``<y>_pre`` with those velocities; the component
 reads them for the row before the event (:meth:`cosim.components.Component.pre_reader`); its
-discrete outputs (closed flags, impulses, the impact counter), which change only at events, are
-there the previous sample's (:meth:`cosim.components.Component.held_until_events`). The contact
-forces have no pre-event value: on that row they show the post-event ones. In FMI 3.0 the row
-before the event is every output read before Event Mode.
+discrete outputs that change only at events (closed flags, impulses, the impact counter, t_event,
+``<v>_pre`` itself) are there the previous sample's
+(:meth:`cosim.components.Component.held_until_events`), unless the plant had events earlier in the
+step that the master stepped over (``min_interval``, a fixed grid): then, and for the per-step
+report (step_events, t_step_event, the masks) always, they are read as they are, after the event.
+The contact forces have no pre-event value: on that row they show the post-event ones. In FMI 3.0
+(event mode) the row before the event is every output read before Event Mode.
 """
 from __future__ import annotations
 

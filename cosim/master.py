@@ -320,8 +320,9 @@ class Master:
         """The recorded signals now, in the recorders' order (run() puts the columns in the
         record's order at the end). For the sample before an event (`previous` given): a component
         with an event at this point shows what it had just before it (its discrete variables that it
-        cannot read before the event: the previous sample's, as they change only at events), and a
-        block what it held since the previous sample, which is what acted up to the event."""
+        cannot read before the event: the previous sample's, as they change only at events, unless
+        it is in `stepped_over`, with events earlier in the step), and a block what it held since
+        the previous sample, which is what acted up to the event."""
         row = []
         for rec in self._recorders:
             if previous is not None and rec.held:

@@ -124,6 +124,7 @@ def test_held_then_released():
     # v_pre is the last impact's before this one, as FMI 3.0 reads it: none here)
     assert (r["plant.v1"][b], r["plant.v2"][b]) == pytest.approx((v1, v2), abs=1e-14)
     assert (r["plant.v1_pre"][af], r["plant.v2_pre"][af]) == pytest.approx((v1, v2), abs=1e-14)
+    assert r["plant.v1_pre"][b] == r["plant.v2_pre"][b] == 0.0
     assert (r["plant.v1"][af], r["plant.v2"][af]) == pytest.approx(
         (v1 + M2 / (M1 + M2) * (1 + e) * w, v2 - M1 / (M1 + M2) * (1 + e) * w), abs=1e-14)
     assert r["plant.v1"][af] - r["plant.v2"][af] == pytest.approx(e * w, abs=1e-14)
