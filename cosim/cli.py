@@ -123,11 +123,13 @@ def _parse_component_sets(items: list[str]) -> dict[str, dict[str, float]]:
     return out
 
 
-def run_scenario(path, variant=None, sets=None, locate=None, out_dir=None, csv=None, quiet=False, progress=True):
-    """Runs a scenario, writes its CSV and plots, evaluates its checks; returns (scenario, result, checks)."""
+def run_scenario(path, variant=None, sets=None, locate=None, out_dir=None, csv=None, quiet=False, progress=True,
+                 stop=None, step=None):
+    """Runs a scenario, writes its CSV and plots, evaluates its checks; returns (scenario, result, checks).
+    `stop` and `step`, where given, replace the scenario's [time] stop and step."""
     from .results import plot_spec, write_csv, write_events
 
-    sc = Scenario(path, variant=variant, overrides=sets, locate_events=locate)
+    sc = Scenario(path, variant=variant, overrides=sets, locate_events=locate, time={"stop": stop, "step": step})
     bar = Progress(Path(path).stem, progress and sys.stderr.isatty())
     result = sc.run(progress=bar)
     bar.done()
@@ -158,13 +160,13 @@ def run_scenario(path, variant=None, sets=None, locate=None, out_dir=None, csv=N
 def cmd_run(args) -> int:
     out = Path(args.plot) if args.plot else None
     run_scenario(args.scenario, args.variant, _parse_component_sets(args.set),
-                 False if args.no_event_location else None, out, args.csv)
+                 False if args.no_event_location else None, out, args.csv, stop=args.stop, step=args.step)
     return 0
 
 
 def cmd_check(args) -> int:
     _, _, checks = run_scenario(args.scenario, args.variant, _parse_component_sets(args.set),
-                                False if args.no_event_location else None)
+                                False if args.no_event_location else None, stop=args.stop, step=args.step)
     return 0 if all(c.passed for c in checks) else 1
 
 
@@ -289,12 +291,16 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", metavar="DIR", help="write the scenario's [[plots]] into DIR")
     p.add_argument("--set", action="append", default=[], metavar="COMP.NAME=VALUE", help="override a parameter")
     p.add_argument("--no-event-location", action="store_true", help="fixed grid: events are not communication points")
+    p.add_argument("--stop", type=float, help="stop time [s] (default: the scenario's time.stop)")
+    p.add_argument("--step", type=float, help="communication step [s] (default: the scenario's time.step)")
     p.set_defaults(func=cmd_run)
     p = sub.add_parser("check", help="run a scenario's checks; exit status 0 only if all hold")
     p.add_argument("scenario")
     p.add_argument("--variant")
     p.add_argument("--set", action="append", default=[], metavar="COMP.NAME=VALUE")
     p.add_argument("--no-event-location", action="store_true")
+    p.add_argument("--stop", type=float, help="stop time [s] (default: the scenario's time.stop)")
+    p.add_argument("--step", type=float, help="communication step [s] (default: the scenario's time.step)")
     p.set_defaults(func=cmd_check)
     p = sub.add_parser("regress", help="every scenario's checks, with each variant")
     p.add_argument("scenarios", nargs="*")

@@ -91,7 +91,7 @@ def _read_with_base(path: Path, chain: tuple) -> dict:
 
 class Scenario:
     def __init__(self, path: str | Path, variant: str | None = None, overrides: dict | None = None,
-                 locate_events: bool | None = None):
+                 locate_events: bool | None = None, time: dict | None = None):
         self.path = Path(path)
         data = _read_with_base(self.path, ())
         variants = data.pop("variants", {})
@@ -112,7 +112,7 @@ class Scenario:
         check_keys(self.info, SCENARIO_KEYS, "scenario", p)
         for key in ("title", "paper"):
             typed_value(self.info, key, (str,), "scenario", p, required=True)
-        t = data.get("time", {})
+        t = {**data.get("time", {}), **{k: v for k, v in (time or {}).items() if v is not None}}   # --stop, --step
         check_keys(t, TIME_KEYS, "time", p)
         self.start = float(typed_value(t, "start", NUM, "time", p, 0.0))
         self.stop = float(typed_value(t, "stop", NUM, "time", p, required=True))
