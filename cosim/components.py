@@ -205,11 +205,11 @@ class FMUComponent(Component):
             self._read_times = self._direct_reader([contract.FIRST_TIME, contract.LAST_TIME])
         self._ind_before = None     # indicator values at the start of the next step (None: read them)
         # our plant's discrete outputs that change only at its events and have no pre-event value
-        # (impacts, closed flags, impulses, v_pre itself); not those that describe the last doStep
-        per_step = {contract.FIRST_TIME, contract.EVENT_COUNT, *(o.name for o in contract.contact_mask_outputs())}
+        # (impacts, closed flags, impulses, v_pre itself); not those that report the last doStep
+        per_step = {o.name for o in (*contract.STEP_OUTPUTS, *contract.contact_mask_outputs()) if o.per_step}
         self._held_until_events = {v.name for v in md.modelVariables if v.causality == "output"
                                    and v.variability == "discrete" and v.name not in per_step
-                                   and v.name + contract.PRE_SUFFIX not in self.outputs} if self.native_events else set()
+                                   and self._pre_name(v.name) == v.name} if self.native_events else set()
         self._crossing_at = math.nan    # the last crossing bracketed
         self.plan_reads([])
 
@@ -299,6 +299,10 @@ class FMUComponent(Component):
                 self._readers[key] = self._direct_reader(names)
         return self._readers[key]
 
+    def _pre_name(self, name: str) -> str:
+        """The output holding `name`'s value before the last impact (``<name>_pre``), or `name`."""
+        return name + contract.PRE_SUFFIX if name + contract.PRE_SUFFIX in self.outputs else name
+
     def held_until_events(self, names: list[str]) -> list[int]:
         """Our FMI 2.0 plant's discrete outputs without a pre-event value (``<y>_pre``): it steps
         through its events, so what is read at an event point is after them (its impact counter,
@@ -310,7 +314,7 @@ class FMUComponent(Component):
         the velocities when its last step ended at an impact (its last event instant, within
         coincidence_tol of where the step ended), else the current values."""
         read_now = self.reader(names)
-        pre = [n + contract.PRE_SUFFIX if n + contract.PRE_SUFFIX in self.outputs else n for n in names]
+        pre = [self._pre_name(n) for n in names]
         if not self.native_events or pre == names:
             return read_now
         read_pre = self.reader(pre)

@@ -103,16 +103,17 @@ class StepOutput(NamedTuple):
     c_name: str | None       # the kernel's name for its index in the FmuState array of its type
     unit: str | None
     description: str
+    per_step: bool = True    # it reports the last doStep (not the plant's state): no pre-event value
 
 
 STEP_OUTPUTS = (
     StepOutput("t_event", "Real", "R_T_EVENT", "s",
-               "time of the last event (impact, contact closed, detachment)"),
+               "time of the last event (impact, contact closed, detachment)", per_step=False),
     StepOutput("t_step_event", "Real", "R_T_STEP_EVENT", "s",
                "time of the first event after the start of the last doStep (its end if none)"),
     StepOutput("impacts", "Integer", "Z_IMPACTS", None,
                "number of impacts so far, one per instant however many contacts it strikes (a summed "
-               "accumulation counts the impacts simulated before it)"),
+               "accumulation counts the impacts simulated before it)", per_step=False),
     StepOutput("step_events", "Integer", "Z_STEP_EVENTS", None,
                "number of events in the last doStep, at its start included"),
 )

@@ -238,7 +238,6 @@ def load_spec(path: str | Path) -> Spec:
         raise SpecError(f"{path}: a controller has no [[coordinates]] or [[contacts]] (they belong to plants)")
     spec = Spec(path=path, model_name=model_name, description=data.get("description", ""), kind=kind,
                 experiment=experiment, coordinates=coords, contacts=contacts,
-                plant_outputs=tuple(o.get("name", "") for o in data.get("outputs", []) if isinstance(o, dict)),
                 plant_check=bool(data.get("check", False)))
     variables: list[Variable] = []
     if direct:
@@ -308,11 +307,12 @@ def load_spec(path: str | Path) -> Spec:
         out(o.name, o.description, o.unit, type=o.type, variability="discrete")
     plant_outputs = [_user_variable(o, "output", f"outputs[{i}]", path) for i, o in enumerate(data.get("outputs", []))]
     variables += plant_outputs
+    spec.plant_outputs = tuple(o.name for o in plant_outputs)
     # the pre-event convention for the plant's outputs, functions of q and v: their values with the
     # velocities just before the last impact (last, so that no other variable's reference moves)
     for o in plant_outputs:
         out(o.name + PRE_SUFFIX, f"{o.name} with the velocities just before the last impact (the value before "
-                                 f"it at the impact's instant)", o.unit)
+                                 f"it at the impact's instant)", o.unit, variability=o.variability, feedthrough=o.feedthrough)
     return _number(spec, variables, path)
 
 

@@ -296,7 +296,7 @@ def compliant_run(law):
 
 def test_a_hertz_bearing_conserves_the_energy_with_its_elastic_part(fmus):
     """Hertz's force k delta^(3/2) is conservative: the crank's work is the change of E + (2/5) k
-    delta^(5/2) on every row, to 1e-10 of the work that flowed (measured 3.3e-9 J of 618 J, 5.3e-12;
+    delta^(5/2) on every row but those before events (compliant_run), to 1e-10 of the work that flowed (measured 3.3e-9 J of 618 J, 5.3e-12;
     the elastic energy is up to 1.4 J at the deepest penetration, 0.41 mm). The force on the record
     is k delta^(3/2) wherever the contact is closed and penetrates (measured 2.3e-16 relative), it
     is >= 0 wherever the journal penetrates, and it pulls nowhere beyond rounding: at an onset,
